@@ -32,7 +32,7 @@ setup: toolchain $(STAMP)
 toolchain:
 	./scripts/install-toolchain.sh
 
-$(STAMP): pyproject.toml setup.py $(wildcard cosim/iss/timing/*.c)
+$(STAMP): pyproject.toml setup.py $(wildcard cosim/iss/*.c cosim/iss/timing/*.c)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q -e '.[dev]'

@@ -1,4 +1,4 @@
-"""Builds the native cycle-clock helper, a plain shared library that cosim loads with ctypes."""
+"""Builds the native helpers (cycle clock, TLB fill): plain shared libraries cosim loads with ctypes."""
 
 from setuptools import Extension, setup
 
@@ -9,6 +9,12 @@ setup(
             sources=["cosim/iss/timing/_cycleclock.c"],
             extra_compile_args=["-O3", "-std=c99"],
             optional=True,  # without a compiler the pure-Python clock takes over
-        )
+        ),
+        Extension(
+            "cosim.iss._tlbfill",
+            sources=["cosim/iss/_tlbfill.c"],
+            extra_compile_args=["-O3", "-std=c99"],
+            optional=True,  # without a compiler the Python TLB fill takes over
+        ),
     ]
 )

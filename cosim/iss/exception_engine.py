@@ -32,7 +32,6 @@ from unicorn.arm_const import (
     UC_ARM_REG_S0,
     UC_ARM_REG_XPSR,
 )
-from unicorn.unicorn_py3.unicorn import uclib
 
 from cosim.iss.board import Board
 from cosim.iss.faults import FaultInfo, FaultKind
@@ -48,6 +47,7 @@ from cosim.iss.system.scb import (
     HFSR_FORCED,
     SystemControl,
 )
+from cosim.iss.unicorn_calls import MEM_READ, MEM_WRITE, engine_handle
 
 BASIC_FRAME_BYTES = 0x20
 EXTENDED_FRAME_BYTES = 0x68  # basic frame + s0-s15, FPSCR and a reserved word
@@ -138,6 +138,7 @@ class ExceptionEngine:
                                                        UC_ARM_REG_APSR_NZCV])
                            for use_psp, sp in ((False, UC_ARM_REG_MSP), (True, UC_ARM_REG_PSP))}
         self._frame_buffer = ctypes.create_string_buffer(EXTENDED_FRAME_BYTES)
+        self._handle = engine_handle(uc)
         self._vectors: dict[tuple[int, int], int] = {}
 
     # --- queries ------------------------------------------------------------------
@@ -209,7 +210,6 @@ class ExceptionEngine:
 
     def enter(self, number: int, return_address: int) -> int:
         """Stack a frame and branch to the handler of ``number``; returns cycles charged."""
-        uc = self._uc
         control, xpsr, msp, psp = self._mode.read()
         thread_mode = (xpsr & 0x1FF) == 0
         use_psp = thread_mode and bool(control & CONTROL_SPSEL)
@@ -225,7 +225,10 @@ class ExceptionEngine:
         words = [*self._frame.read(), return_address & ~1, stacked_xpsr & 0xFFFFFFFF]
         if fp_frame:
             words += [*self._fp_context.read(), 0]
-        uc.mem_write(frame, struct.pack(f"<{len(words)}I", *words))
+        struct.pack_into(f"<{len(words)}I", self._frame_buffer, 0, *words)
+        if MEM_WRITE(self._handle, ctypes.c_uint64(frame), self._frame_buffer,
+                     ctypes.c_uint64(4 * len(words))) != 0:
+            raise StackingError(frame)
 
         exc_return = 0xFFFFFFF1 if not thread_mode else (0xFFFFFFFD if use_psp else 0xFFFFFFF9)
         if fp_frame:
@@ -271,7 +274,6 @@ class ExceptionEngine:
 
     def unstack(self, returning: int, exc_return: int) -> int:
         """Return from ``returning`` by popping its frame; returns cycles charged."""
-        uc = self._uc
         self.state.deactivate(returning)
         to_thread = bool(exc_return & 0x8)
         use_psp = bool(exc_return & 0x4)
@@ -282,7 +284,8 @@ class ExceptionEngine:
         if not (self._board.sram.contains(frame) and frame + frame_bytes <= self._board.sram.end):
             raise StackingError(frame)
         # One read into a buffer kept for it: the binding's mem_read builds objects per call.
-        if uclib.uc_mem_read(uc._uch, frame, self._frame_buffer, frame_bytes) != 0:
+        if MEM_READ(self._handle, ctypes.c_uint64(frame), self._frame_buffer,
+                    ctypes.c_uint64(frame_bytes)) != 0:
             raise StackingError(frame)
         words = struct.unpack_from(f"<{frame_bytes // 4}I", self._frame_buffer)
         stacked_xpsr = words[7]

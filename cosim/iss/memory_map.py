@@ -8,10 +8,16 @@ A virtual TLB with our own fill hook decides permissions instead: flash is read/
 SRAM read/write until code is fetched from a page, which then stays executable (so
 self-modifying code still invalidates its translations). Memory hooks are registered on
 ranges that leave SRAM out.
+
+The fill runs natively (``_tlbfill.c``) when the package build compiled it: Unicorn
+refills a peripheral page about once per interrupt, and a Python fill cost a few µs of
+every control step. The Python fill below is the fallback and the reference policy.
 """
 
 from __future__ import annotations
 
+import ctypes
+from pathlib import Path
 from typing import Any
 
 from unicorn import (
@@ -24,26 +30,91 @@ from unicorn import (
     UC_TLB_VIRTUAL,
 )
 from unicorn.arm_const import UC_ARM_REG_CPSR
+from unicorn.unicorn_py3.unicorn import uclib
 
 from cosim.iss.board import Board
+from cosim.iss.unicorn_calls import engine_handle
 
 TLB_PAGE_MASK = ~0x3FF  # QEMU's ARM target page is 1 KiB
 _IT_STATE_BITS = 0x0600FC00  # CPSR IT[7:0], split over bits 26:25 and 15:10
 
 
-class MemoryMap:
-    """Maps a board's memories into ``uc`` and answers its TLB fills."""
+class NativeFillState(ctypes.Structure):
+    """What the native fill reads and counts; field order matches ``fill_state``."""
 
-    def __init__(self, uc: Any, board: Board) -> None:
+    _fields_ = (
+        ("flash_base", ctypes.c_uint32),
+        ("flash_end", ctypes.c_uint32),
+        ("sram_base", ctypes.c_uint32),
+        ("sram_end", ctypes.c_uint32),
+        ("sram_executable", ctypes.c_void_p),
+        ("fills", ctypes.c_uint64),
+        ("reg_read", ctypes.c_void_p),
+        ("reg_write", ctypes.c_void_p),
+    )
+
+
+def _native_fill_library() -> ctypes.CDLL | None:
+    for candidate in sorted(Path(__file__).parent.glob("_tlbfill*.so")):
+        try:
+            return ctypes.CDLL(str(candidate))
+        except OSError:
+            continue
+    return None
+
+
+class MemoryMap:
+    """Maps a board's memories into ``uc`` and answers its TLB fills.
+
+    ``native`` None picks the native fill when it is built; False forces the Python one.
+    """
+
+    def __init__(self, uc: Any, board: Board, native: bool | None = None) -> None:
         self._uc = uc
         self._board = board
         self.executable_sram_pages: set[int] = set()
-        self.fills = 0
+        self._fills = 0
         # Must follow ctl_set_cpu_model and precede mem_map.
         uc.ctl_set_tlb_mode(UC_TLB_VIRTUAL)
-        uc.hook_add(UC_HOOK_TLB_FILL, self._on_tlb_fill)
+        library = None if native is False else _native_fill_library()
+        self.native = library is not None
+        if library is not None:
+            self._install_native_fill(library)
+        else:
+            uc.hook_add(UC_HOOK_TLB_FILL, self._on_tlb_fill)
         uc.mem_map(board.flash.base, board.flash.size_bytes, UC_PROT_READ | UC_PROT_EXEC)
         uc.mem_map(board.sram.base, board.sram.size_bytes, UC_PROT_ALL)
+
+    def _install_native_fill(self, library: ctypes.CDLL) -> None:
+        board = self._board
+        # One byte per SRAM page, owned here for as long as the hook can run.
+        self._sram_executable = (ctypes.c_uint8 * -(-board.sram.size_bytes // 1024))()
+        state = NativeFillState(
+            flash_base=board.flash.base, flash_end=board.flash.end,
+            sram_base=board.sram.base, sram_end=board.sram.end,
+            sram_executable=ctypes.addressof(self._sram_executable),
+            reg_read=ctypes.cast(uclib.uc_reg_read, ctypes.c_void_p).value,
+            reg_write=ctypes.cast(uclib.uc_reg_write, ctypes.c_void_p).value)
+        self._native_state = state
+        handle = ctypes.c_size_t()
+        status = uclib.uc_hook_add(engine_handle(self._uc), ctypes.byref(handle),
+                                   UC_HOOK_TLB_FILL, ctypes.cast(library.tf_fill, ctypes.c_void_p),
+                                   ctypes.c_void_p(ctypes.addressof(state)),
+                                   ctypes.c_uint64(1), ctypes.c_uint64(0))
+        if status != 0:
+            raise RuntimeError(f"uc_hook_add for the native TLB fill failed with {status}")
+
+    @property
+    def fills(self) -> int:
+        """TLB fills answered so far (either implementation)."""
+        return int(self._native_state.fills) if self.native else self._fills
+
+    def is_executable_sram_page(self, address: int) -> bool:
+        """Whether code has been fetched from the SRAM page holding ``address``."""
+        page = address & TLB_PAGE_MASK
+        if self.native:
+            return bool(self._sram_executable[(page - self._board.sram.base) >> 10])
+        return page in self.executable_sram_pages
 
     def hook_ranges(self) -> list[tuple[int, int]]:
         """Inclusive address ranges for memory hooks: everything but SRAM."""
@@ -56,7 +127,7 @@ class MemoryMap:
                 for low, high in self.hook_ranges()]
 
     def _on_tlb_fill(self, uc: Any, address: int, access: int, entry: Any, _user: Any) -> bool:
-        self.fills += 1
+        self._fills += 1
         if access != UC_MEM_FETCH:
             # 2.1.4 restores CPU state for a data fill and can leak IT bits into the next
             # block; a fill happens between blocks' instructions, where IT state is zero.
