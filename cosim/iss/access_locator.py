@@ -35,6 +35,10 @@ _NAMES = [f"r{i}" for i in range(13)] + ["sp", "lr"]
 _STORE_WIDTH_MASKS = {"str": 0xFFFFFFFF, "strb": 0xFF, "strh": 0xFFFF}
 
 
+_REGISTER_IDS = {name: UC_ARM_REG_R0 + i for i, name in enumerate(_NAMES[:13])}
+_REGISTER_IDS.update(sp=UC_ARM_REG_SP, lr=UC_ARM_REG_LR)
+
+
 @dataclass(frozen=True)
 class _MemoryOperand:
     """A load or store of a block: where it is and how its address is formed."""
@@ -59,6 +63,16 @@ class AccessLocator:
         self._registers = RegisterBatch(uc, [*(UC_ARM_REG_R0 + i for i in range(13)),
                                              UC_ARM_REG_SP, UC_ARM_REG_LR])
         self._operands: dict[tuple[int, int], list[_MemoryOperand]] = {}
+        # The loads (False) and stores (True) of a block, by (address, size, is_store).
+        self._by_direction: dict[tuple[int, int, bool], list[_MemoryOperand]] = {}
+        # A batch of just the base and index registers, per sole candidate.
+        self._address_registers: dict[int, RegisterBatch] = {}
+
+    def forget(self) -> None:
+        """Drop every decoded block (the code in memory changed)."""
+        self._operands.clear()
+        self._by_direction.clear()
+        self._address_registers.clear()
 
     def _memory_operands(self, block: BlockCost) -> list[_MemoryOperand]:
         key = (block.address, block.size_bytes)
@@ -90,11 +104,16 @@ class AccessLocator:
         ``value`` is what a store writes; it rules out a store whose source register
         holds something else.
         """
+        key = (block.address, block.size_bytes, is_write)
+        candidates = self._by_direction.get(key)
+        if candidates is None:
+            candidates = [op for op in self._memory_operands(block) if op.is_store == is_write]
+            self._by_direction[key] = candidates
+        if len(candidates) == 1:
+            return self._check_sole_candidate(candidates[0], address, value)
         values = dict(zip(_NAMES, self._registers.read(), strict=True))
         found = []
-        for operand in self._memory_operands(block):
-            if operand.is_store != is_write:
-                continue
+        for operand in candidates:
             effective = values[operand.base] + operand.imm
             if operand.index:
                 effective += values[operand.index] << operand.shift
@@ -105,3 +124,22 @@ class AccessLocator:
                 continue
             found.append(operand.address)
         return found[0] if len(found) == 1 else None
+
+    def _check_sole_candidate(self, operand: _MemoryOperand, address: int,
+                              value: int | None) -> int | None:
+        # The common case (one load or one store of that direction in the block): read
+        # only the registers it uses. They must still match, because an access can also
+        # come from an instruction the decoder leaves out (LDM, STRD, PUSH).
+        batch = self._address_registers.get(operand.address)
+        if batch is None:
+            names = [operand.base, operand.index or operand.base, operand.source or operand.base]
+            batch = RegisterBatch(self._uc, [_REGISTER_IDS[name] for name in names])
+            self._address_registers[operand.address] = batch
+        base, index, source = batch.read()
+        effective = base + operand.imm + ((index << operand.shift) if operand.index else 0)
+        if effective & 0xFFFFFFFF != address:
+            return None
+        if value is not None and operand.source and \
+                source & operand.width_mask != value & operand.width_mask:
+            return None
+        return operand.address

@@ -281,6 +281,7 @@ class Cpu:
         self.uc.ctl_remove_cache(address, address + length)
         self.clock.forget_costs()
         self.engine.forget_vectors()
+        self._locator.forget()
 
     def registers(self) -> dict[str, int]:
         """r0-r12, sp, lr, pc and xpsr."""
