@@ -7,6 +7,13 @@ alu_bound.elf (integer arithmetic in registers) and compute.elf (CRC, sieve, mat
 multiply and sort: dominated by loads and stores). Prints each simulator's MIPS and the
 ratio, per workload.
 
+A third row runs the ELF on Unicorn alone (the same memory map, no cycle clock, no
+peripherals): the ceiling for any clock built on Unicorn hooks. Its ratio to QEMU is
+Unicorn's own limit, and cosim's ratio to it is what the cycle clock costs. On
+load/store-heavy code Unicorn 2.1.4 is the limit: it emits an exit-request helper call
+after every guest load and store (perf shows ``helper_check_exit_request`` as the top
+symbol), which QEMU's translated code does not.
+
     .venv/bin/python bench/iss_speed.py [--workload alu_bound|compute] [--repeat N]
 """
 
@@ -20,9 +27,13 @@ import tempfile
 import time
 from pathlib import Path
 
+from unicorn import UC_ARCH_ARM, UC_HOOK_INTR, UC_MODE_THUMB, Uc
+from unicorn import arm_const as arm
+
 from cosim.iss.board import load_board
 from cosim.iss.cpu import Cpu
 from cosim.iss.elf import ElfImage
+from cosim.iss.memory_map import MemoryMap
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from elf_patch import patched_copy
@@ -43,6 +54,38 @@ def run_cosim(elf: Path, board: str, clock: str | None) -> tuple[float, int]:
     if result.exit_code != 0:
         raise SystemExit(f"{elf} exited with {result.exit_code} on cosim")
     return wall_s, result.instructions
+
+
+_UNICORN_MODELS = {"cortex-m0": arm.UC_CPU_ARM_CORTEX_M0, "cortex-m3": arm.UC_CPU_ARM_CORTEX_M3,
+                   "cortex-m4f": arm.UC_CPU_ARM_CORTEX_M4}
+_SEMIHOSTING_EXITS = (0x18, 0x20)  # SYS_EXIT, SYS_EXIT_EXTENDED
+
+
+def run_bare_unicorn(elf: Path, board_name: str) -> float:
+    """Wall seconds of one run on Unicorn alone: cosim's memory map, no hooks but one
+    interrupt hook that skips semihosting calls and stops at the exit call."""
+    board = load_board(board_name)
+    image = ElfImage.load(elf)
+    uc = Uc(UC_ARCH_ARM, UC_MODE_THUMB)
+    uc.ctl_set_cpu_model(_UNICORN_MODELS[board.core])
+    MemoryMap(uc, board)
+    for segment in image.segments:
+        uc.mem_write(segment.physical_address, segment.data)
+        if segment.virtual_address != segment.physical_address:
+            uc.mem_write(segment.virtual_address, segment.data)
+    stack_pointer, reset = image.vector_table()
+    uc.reg_write(arm.UC_ARM_REG_SP, stack_pointer)
+
+    def on_interrupt(uc: Uc, _number: int, _user: object) -> None:
+        if uc.reg_read(arm.UC_ARM_REG_R0) in _SEMIHOSTING_EXITS:
+            uc.emu_stop()
+        else:  # console output: skip the bkpt (rare, so the PC write costs nothing here)
+            uc.reg_write(arm.UC_ARM_REG_PC, (uc.reg_read(arm.UC_ARM_REG_PC) + 2) | 1)
+
+    uc.hook_add(UC_HOOK_INTR, on_interrupt)
+    started = time.perf_counter()
+    uc.emu_start(reset | 1, board.flash.end - 2)
+    return time.perf_counter() - started
 
 
 def run_qemu(qemu: str, elf: Path) -> float:
@@ -73,17 +116,22 @@ def measure(elf: Path, small_n: int, large_n: int, qemu: str, args: argparse.Nam
         cosim_large = [run_cosim(large, args.board, args.clock) for _ in range(args.repeat)]
         qemu_small = best([run_qemu(qemu, small) for _ in range(args.repeat)])
         qemu_large = best([run_qemu(qemu, large) for _ in range(args.repeat)])
+        bare_small = best([run_bare_unicorn(small, args.board) for _ in range(args.repeat)])
+        bare_large = best([run_bare_unicorn(large, args.board) for _ in range(args.repeat)])
     instructions = cosim_large[0][1] - cosim_small[0][1]
     cosim_s = best([w for w, _ in cosim_large]) - best([w for w, _ in cosim_small])
     qemu_s = qemu_large - qemu_small
     cosim_mips = instructions / cosim_s / 1e6
     qemu_mips = instructions / qemu_s / 1e6
+    bare_mips = instructions / (bare_large - bare_small) / 1e6
     ratio = cosim_mips / qemu_mips
     print(f"workload {elf.name}: {large_n - small_n} extra iterations, "
           f"{instructions} extra instructions")
     print(f"  cosim ({args.clock} clock):          {cosim_mips:8.1f} MIPS")
     print(f"  qemu-system-arm -icount shift=0:   {qemu_mips:8.1f} MIPS")
     print(f"  ratio cosim / qemu-icount:         {ratio:8.2f}x  (target >= 1.0, aim 1.2)")
+    print(f"  Unicorn alone (no clock, ceiling): {bare_mips:8.1f} MIPS = "
+          f"{bare_mips / qemu_mips:.2f}x qemu-icount; cosim = {cosim_mips / bare_mips:.2f}x of it")
     return ratio
 
 

@@ -17,6 +17,7 @@ every control step. The Python fill below is the fallback and the reference poli
 from __future__ import annotations
 
 import ctypes
+import weakref
 from pathlib import Path
 from typing import Any
 
@@ -52,6 +53,11 @@ class NativeFillState(ctypes.Structure):
         ("reg_read", ctypes.c_void_p),
         ("reg_write", ctypes.c_void_p),
     )
+
+
+# The native hook reads its state for as long as the engine lives, whoever still holds
+# the MemoryMap: the engine keeps it alive (the binding keeps Python hooks the same way).
+_NATIVE_STATES: weakref.WeakKeyDictionary[Any, tuple[object, ...]] = weakref.WeakKeyDictionary()
 
 
 def _native_fill_library() -> ctypes.CDLL | None:
@@ -96,6 +102,7 @@ class MemoryMap:
             reg_read=ctypes.cast(uclib.uc_reg_read, ctypes.c_void_p).value,
             reg_write=ctypes.cast(uclib.uc_reg_write, ctypes.c_void_p).value)
         self._native_state = state
+        _NATIVE_STATES[self._uc] = (state, self._sram_executable)
         handle = ctypes.c_size_t()
         status = uclib.uc_hook_add(engine_handle(self._uc), ctypes.byref(handle),
                                    UC_HOOK_TLB_FILL, ctypes.cast(library.tf_fill, ctypes.c_void_p),

@@ -57,3 +57,15 @@ def test_data_pages_stay_off_the_executable_set(native: bool | None) -> None:
     uc.emu_start(0x1, 0x2)
     assert int.from_bytes(uc.mem_read(SRAM_CODE + 0x800, 2), "little") == 0x1234
     assert not memory.is_executable_sram_page(SRAM_CODE + 0x800)
+
+
+@pytest.mark.parametrize("native", IMPLEMENTATIONS)
+def test_the_engine_keeps_its_fill_alive(native: bool | None) -> None:
+    # Unicorn keeps calling the fill after the caller drops its MemoryMap.
+    import gc
+
+    uc, _memory = _machine(native)
+    del _memory
+    gc.collect()
+    uc.mem_write(SRAM_CODE, (MOVS_R0 | 3).to_bytes(2, "little") + b"\x00\xbf")
+    assert _run_sram_code(uc) == 3
