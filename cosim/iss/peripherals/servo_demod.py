@@ -81,6 +81,10 @@ class ServoDemodulator(RegisterDevice):
                                                         * self.marks_per_rev)
         if self.period_cycles < 1:
             raise ValueError(f"{name}: marks closer than one CPU cycle")
+        # The same fraction as two ints: Fraction arithmetic costs microseconds per mark.
+        self._period_numerator = self.period_cycles.numerator
+        self._period_denominator = self.period_cycles.denominator
+        self._event_name = f"{name} mark"
         self.record = record
         self.samples: list[ServoSample] = []
         self._next: ScheduledEvent | None = None
@@ -123,14 +127,13 @@ class ServoDemodulator(RegisterDevice):
 
     def mark_cycle(self, k: int) -> int:
         """The CPU cycle of mark ``k`` (k >= 1): floor(k * period), exact."""
-        scaled = k * self.period_cycles
-        return scaled.numerator // scaled.denominator
+        return k * self._period_numerator // self._period_denominator
 
     def _schedule_next(self) -> None:
         if self._next is not None:
-            self._next.cancel()
+            self._next.cancel()  # harmless for the mark that just fired
         self._next = self._scheduler.schedule(self.mark_cycle(self.count + 1), self._on_mark,
-                                              name=f"{self.name} mark")
+                                              name=self._event_name)
 
     def _write_sr(self, value: int, _now: int) -> None:
         self.sr &= ~(value & (SR_MARK | SR_OVR))
@@ -151,5 +154,4 @@ class ServoDemodulator(RegisterDevice):
             self.sr |= SR_MARK
             if cr & CR_IE and self._irq is not None:
                 self._irq.pend()
-        self._next = self._scheduler.schedule(self.mark_cycle(self.count + 1), self._on_mark,
-                                              name=f"{self.name} mark")
+        self._schedule_next()
