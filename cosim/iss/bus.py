@@ -21,7 +21,8 @@ class MmioDevice(Protocol):
         ...
 
     def decodes(self, address: int) -> bool:
-        """True when a register lives at ``address``."""
+        """True when a register lives at ``address`` (fixed once attached: the bus caches
+        the answer)."""
         ...
 
     def is_timed(self, address: int, is_write: bool) -> bool:
@@ -54,6 +55,8 @@ class PeripheralBus:
 
     def __init__(self) -> None:
         self._by_page: dict[int, list[MmioDevice]] = {}
+        # device_at's answers by address: every MMIO access asks, for a handful of addresses.
+        self._by_address: dict[int, MmioDevice | None] = {}
         self.devices: list[MmioDevice] = []
 
     def attach(self, device: MmioDevice) -> list[int]:
@@ -68,14 +71,19 @@ class PeripheralBus:
                 if device not in self._by_page[page]:
                     self._by_page[page].append(device)
         self.devices.append(device)
+        self._by_address.clear()
         return new_pages
 
     def device_at(self, address: int) -> MmioDevice | None:
         """The device decoding ``address``, or None."""
-        for device in self._by_page.get(address & ~(PAGE_BYTES - 1), ()):
-            if device.decodes(address):
-                return device
-        return None
+        try:
+            return self._by_address[address]
+        except KeyError:
+            pass
+        found = next((device for device in self._by_page.get(address & ~(PAGE_BYTES - 1), ())
+                      if device.decodes(address)), None)
+        self._by_address[address] = found
+        return found
 
     def device(self, name: str) -> MmioDevice:
         """A device by name; KeyError lists the known names."""
