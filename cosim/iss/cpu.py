@@ -379,6 +379,10 @@ class Cpu:
 
     def _take_exceptions(self) -> None:
         engine = self.engine
+        if not engine.state.pending:
+            # Nothing to take, nothing to wake for, nothing held off: the common turn.
+            self.clock.set_stop_flags(BlockFlags.NONE)
+            return
         while True:
             number = engine.preempting()
             if number is None:

@@ -203,6 +203,7 @@ class CycleClock:
         self.costs = costs
         self.state = ClockState()
         self.state.deadline_cycles = _NO_DEADLINE
+        self._stop_flags = 0  # mirrors state.stop_flags, which only set_stop_flags writes
         requested = (kind or os.environ.get(CLOCK_ENV_VAR, "auto")).lower()
         if requested not in ("auto", "native", "python"):
             raise ValueError(f"{CLOCK_ENV_VAR} must be auto, native or python, not {requested!r}")
@@ -373,8 +374,12 @@ class CycleClock:
 
     def set_stop_flags(self, flags: BlockFlags) -> None:
         """Stop before any block containing an instruction of these kinds."""
-        self.state.stop_flags = int(flags)
-        self.state.attention = int(flags) | self.state.pass_once
+        value = int(flags)
+        if value == self._stop_flags:
+            return  # the hook keeps attention consistent with unchanged flags
+        self._stop_flags = value
+        self.state.stop_flags = value
+        self.state.attention = value | self.state.pass_once
 
     def pass_next_block(self) -> None:
         """Let the next block run whatever the deadline and stop flags say."""
