@@ -1,4 +1,5 @@
-"""Builds the native helpers (cycle clock, TLB fill): plain shared libraries cosim loads with ctypes."""
+"""Builds the native helpers (cycle clock, TLB fill, exception frames): plain shared libraries
+cosim loads with ctypes."""
 
 from setuptools import Extension, setup
 
@@ -15,6 +16,12 @@ setup(
             sources=["cosim/iss/_tlbfill.c"],
             extra_compile_args=["-O3", "-std=c99"],
             optional=True,  # without a compiler the Python TLB fill takes over
+        ),
+        Extension(
+            "cosim.iss._frames",
+            sources=["cosim/iss/_frames.c"],
+            extra_compile_args=["-O3", "-std=c99"],
+            optional=True,  # without a compiler the Python exception frames take over
         ),
     ]
 )

@@ -54,7 +54,7 @@ from cosim.iss.semihosting import SEMIHOSTING_BKPT_IMMEDIATE, Semihosting
 from cosim.iss.system.exception_state import Exc
 from cosim.iss.system.scb import HFSR_FORCED
 from cosim.iss.system.scs import SystemControlSpace
-from cosim.iss.timing.clock import CycleClock, StopReason, clock_for
+from cosim.iss.timing.clock import CycleClock, StopReason, clock_for, requested_clock_kind
 from cosim.iss.timing.cost_model import BlockCost, BlockFlags, CostModel, core_timing
 
 _CPU_MODELS = {
@@ -125,7 +125,9 @@ class Cpu:
         self.uc: Any = Uc(UC_ARCH_ARM, UC_MODE_THUMB)
         # Must precede every other call; UC_MODE_MCLASS would silently give an M33.
         self.uc.ctl_set_cpu_model(_CPU_MODELS[board.core])
-        self.memory = MemoryMap(self.uc, board)
+        # The Python clock runs every helper in Python: the reference implementations.
+        native = requested_clock_kind(clock_kind) != "python"
+        self.memory = MemoryMap(self.uc, board, native=None if native else False)
 
         self.timing = core_timing(board.core, board.flash.wait_states)
         self.scheduler = CycleScheduler()
@@ -138,6 +140,7 @@ class Cpu:
             ExceptionCosts(self.timing.exception_entry_cycles,
                            self.timing.exception_return_cycles,
                            self.timing.tail_chain_cycles),
+            native=native,
         )
         write = console if console is not None else _write_stdout
         self.semihosting = Semihosting(self.uc, write, board.clock_hz, lambda: self.clock.cycles)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import ctypes
 import struct
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from unicorn.arm_const import (
@@ -32,6 +33,7 @@ from unicorn.arm_const import (
     UC_ARM_REG_S0,
     UC_ARM_REG_XPSR,
 )
+from unicorn.unicorn_py3.unicorn import uclib
 
 from cosim.iss.board import Board
 from cosim.iss.faults import FaultInfo, FaultKind
@@ -47,7 +49,7 @@ from cosim.iss.system.scb import (
     HFSR_FORCED,
     SystemControl,
 )
-from cosim.iss.unicorn_calls import MEM_READ, MEM_WRITE, engine_handle
+from cosim.iss.unicorn_calls import MEM_READ, MEM_WRITE, address_of, engine_handle
 
 BASIC_FRAME_BYTES = 0x20
 EXTENDED_FRAME_BYTES = 0x68  # basic frame + s0-s15, FPSCR and a reserved word
@@ -100,6 +102,47 @@ class InvalidExcReturn(Exception):
         self.value = value
 
 
+class NativeFrameConfig(ctypes.Structure):
+    """What the native frames (``_frames.c``) need; field order matches ``frame_config``."""
+
+    _fields_ = (
+        ("reg_read_batch", ctypes.c_void_p),
+        ("reg_write_batch", ctypes.c_void_p),
+        ("mem_read", ctypes.c_void_p),
+        ("mem_write", ctypes.c_void_p),
+        ("sram_base", ctypes.c_uint32),
+        ("sram_end", ctypes.c_uint32),
+        ("has_fpu", ctypes.c_uint32),
+        ("mode_ids", ctypes.c_int * 4),
+        ("frame_ids", ctypes.c_int * 6),
+        ("fp_ids", ctypes.c_int * 17),
+        ("sp_ids", ctypes.c_int * 2),
+        ("xpsr_id", ctypes.c_int),
+        ("control_id", ctypes.c_int),
+        ("lr_id", ctypes.c_int),
+        ("pc_id", ctypes.c_int),
+        ("nzcv_id", ctypes.c_int),
+    )
+
+
+def _native_frames_library() -> ctypes.CDLL | None:
+    for candidate in sorted(Path(__file__).parent.glob("_frames*.so")):
+        try:
+            library = ctypes.CDLL(str(candidate))
+        except OSError:
+            continue
+        word, pointer = ctypes.c_uint32, ctypes.c_void_p
+        library.fr_enter.argtypes = (pointer, pointer, word, word, word, word, pointer)
+        library.fr_return.argtypes = (pointer, pointer, word, pointer)
+        for function in (library.fr_enter, library.fr_return):
+            function.restype = ctypes.c_int
+        return library
+    return None
+
+
+_FRAME_OK, _FRAME_OUTSIDE_SRAM = 0, 1
+
+
 @dataclass(frozen=True)
 class ExceptionCosts:
     """Cycles charged by the engine (from the cores' TRMs)."""
@@ -113,7 +156,7 @@ class ExceptionEngine:
     """Takes exceptions and returns from them on a Unicorn Cortex-M core."""
 
     def __init__(self, uc: Any, board: Board, state: ExceptionState, scb: SystemControl,
-                 costs: ExceptionCosts) -> None:
+                 costs: ExceptionCosts, *, native: bool = True) -> None:
         self._uc = uc
         self._board = board
         self.state = state
@@ -139,7 +182,43 @@ class ExceptionEngine:
                            for use_psp, sp in ((False, UC_ARM_REG_MSP), (True, UC_ARM_REG_PSP))}
         self._frame_buffer = ctypes.create_string_buffer(EXTENDED_FRAME_BYTES)
         self._handle = engine_handle(uc)
+        self._native = _native_frames_library() if native else None
+        if self._native is not None:
+            self._native_config = self._frame_config()
+            self._frame_out = ctypes.c_uint32()
+            # Converted once: every entry and return passes the same three pointers.
+            self._native_pointers = (self._handle, ctypes.addressof(self._native_config),
+                                     ctypes.addressof(self._frame_out))
         self._vectors: dict[tuple[int, int], int] = {}
+
+    @property
+    def native(self) -> bool:
+        """Whether frames are stacked and popped by the native helper."""
+        return self._native is not None
+
+    def _frame_config(self) -> NativeFrameConfig:
+        sram = self._board.sram
+        config = NativeFrameConfig(
+            reg_read_batch=address_of(uclib.uc_reg_read_batch),
+            reg_write_batch=address_of(uclib.uc_reg_write_batch),
+            mem_read=address_of(uclib.uc_mem_read), mem_write=address_of(uclib.uc_mem_write),
+            sram_base=sram.base, sram_end=sram.end, has_fpu=int(self._board.has_fpu),
+            xpsr_id=UC_ARM_REG_XPSR, control_id=UC_ARM_REG_CONTROL, lr_id=UC_ARM_REG_LR,
+            pc_id=UC_ARM_REG_PC, nzcv_id=UC_ARM_REG_APSR_NZCV)
+        config.mode_ids[:] = [UC_ARM_REG_CONTROL, UC_ARM_REG_XPSR, UC_ARM_REG_MSP,
+                              UC_ARM_REG_PSP]
+        config.frame_ids[:] = list(_FRAME_REGS)
+        config.fp_ids[:] = [*_FP_REGS, UC_ARM_REG_FPSCR]
+        config.sp_ids[:] = [UC_ARM_REG_MSP, UC_ARM_REG_PSP]
+        return config
+
+    def _native_call(self, function: Any, *arguments: int) -> None:
+        handle, config, frame_out = self._native_pointers
+        status = function(handle, config, *arguments, frame_out)
+        if status == _FRAME_OUTSIDE_SRAM:
+            raise StackingError(self._frame_out.value)
+        if status != _FRAME_OK:
+            raise RuntimeError(f"Unicorn refused a register access stacking a frame ({status})")
 
     # --- queries ------------------------------------------------------------------
 
@@ -210,6 +289,11 @@ class ExceptionEngine:
 
     def enter(self, number: int, return_address: int) -> int:
         """Stack a frame and branch to the handler of ``number``; returns cycles charged."""
+        if self._native is not None:
+            self._native_call(self._native.fr_enter, number, return_address,
+                              self.vector(number), (self.scb.ccr >> 9) & 1)
+            self.state.activate(number)
+            return self.costs.entry_cycles
         control, xpsr, msp, psp = self._mode.read()
         thread_mode = (xpsr & 0x1FF) == 0
         use_psp = thread_mode and bool(control & CONTROL_SPSEL)
@@ -275,6 +359,9 @@ class ExceptionEngine:
     def unstack(self, returning: int, exc_return: int) -> int:
         """Return from ``returning`` by popping its frame; returns cycles charged."""
         self.state.deactivate(returning)
+        if self._native is not None:
+            self._native_call(self._native.fr_return, exc_return)
+            return self.costs.return_cycles
         to_thread = bool(exc_return & 0x8)
         use_psp = bool(exc_return & 0x4)
         fp_frame = not exc_return & 0x10

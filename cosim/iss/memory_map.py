@@ -34,7 +34,7 @@ from unicorn.arm_const import UC_ARM_REG_CPSR
 from unicorn.unicorn_py3.unicorn import uclib
 
 from cosim.iss.board import Board
-from cosim.iss.unicorn_calls import engine_handle
+from cosim.iss.unicorn_calls import address_of, engine_handle
 
 TLB_PAGE_MASK = ~0x3FF  # QEMU's ARM target page is 1 KiB
 _IT_STATE_BITS = 0x0600FC00  # CPSR IT[7:0], split over bits 26:25 and 15:10
@@ -99,8 +99,7 @@ class MemoryMap:
             flash_base=board.flash.base, flash_end=board.flash.end,
             sram_base=board.sram.base, sram_end=board.sram.end,
             sram_executable=ctypes.addressof(self._sram_executable),
-            reg_read=ctypes.cast(uclib.uc_reg_read, ctypes.c_void_p).value,
-            reg_write=ctypes.cast(uclib.uc_reg_write, ctypes.c_void_p).value)
+            reg_read=address_of(uclib.uc_reg_read), reg_write=address_of(uclib.uc_reg_write))
         self._native_state = state
         _NATIVE_STATES[self._uc] = (state, self._sram_executable)
         handle = ctypes.c_size_t()

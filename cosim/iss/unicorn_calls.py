@@ -17,15 +17,20 @@ from unicorn.unicorn_py3.unicorn import uclib
 _RETURNS_STATUS = ctypes.CFUNCTYPE(ctypes.c_int)
 
 
+def address_of(function: Any) -> int:
+    """The C address of a libunicorn function (from ``uclib``), for native helpers."""
+    address = ctypes.cast(function, ctypes.c_void_p).value
+    if address is None:
+        raise RuntimeError(f"libunicorn function {function!r} has no address")
+    return address
+
+
 def bare(function: Any) -> Any:
     """A libunicorn function (from ``uclib``) callable without argument conversion.
 
     Every argument must be a ctypes object or an int that fits a C ``int``.
     """
-    address = ctypes.cast(function, ctypes.c_void_p).value
-    if address is None:
-        raise RuntimeError(f"libunicorn function {function!r} has no address")
-    return _RETURNS_STATUS(address)
+    return _RETURNS_STATUS(address_of(function))
 
 
 def engine_handle(uc: Any) -> ctypes.c_void_p:

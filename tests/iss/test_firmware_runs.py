@@ -112,6 +112,20 @@ def test_native_and_python_clocks_give_identical_counts(run_firmware: RunFirmwar
     assert native.output == python.output
 
 
+@pytest.mark.parametrize("program", ["tests/exceptions", "tests/exc_frames", "tests/fpu"])
+def test_native_and_python_helpers_stack_identical_frames(run_firmware: RunFirmware,
+                                                          program: str) -> None:
+    # Nesting, tail-chaining, PSP, realignment and the extended FP frame, with the native
+    # frames and TLB fill against their Python references (the Python clock selects them).
+    native = run_firmware("generic-m4f", program, clock_kind="native")
+    python = run_firmware("generic-m4f", program, clock_kind="python")
+    assert native.cpu.engine.native and native.cpu.memory.native
+    assert not python.cpu.engine.native and not python.cpu.memory.native
+    assert native.result == python.result
+    assert native.output == python.output
+    assert native.cpu.registers() == python.cpu.registers()
+
+
 @pytest.mark.parametrize("program", PARITY_PROGRAMS)
 def test_two_runs_are_identical(run_firmware: RunFirmware, program: str) -> None:
     first = run_firmware("generic-m4f", program)

@@ -181,6 +181,18 @@ class BlockCostCache:
         self._costs.clear()
 
 
+def requested_clock_kind(kind: str | None) -> str:
+    """``kind``, else ``COSIM_CLOCK``, else "auto"; ValueError unless auto, native or python.
+
+    "python" also sets aside the other native helpers (TLB fill, exception frames), so the
+    whole simulator runs its Python reference implementations.
+    """
+    requested = (kind or os.environ.get(CLOCK_ENV_VAR, "auto")).lower()
+    if requested not in ("auto", "native", "python"):
+        raise ValueError(f"{CLOCK_ENV_VAR} must be auto, native or python, not {requested!r}")
+    return requested
+
+
 def _native_library() -> ctypes.CDLL | None:
     here = Path(__file__).parent
     for candidate in sorted(here.glob("_cycleclock*.so")):
@@ -204,9 +216,7 @@ class CycleClock:
         self.state = ClockState()
         self.state.deadline_cycles = _NO_DEADLINE
         self._stop_flags = 0  # mirrors state.stop_flags, which only set_stop_flags writes
-        requested = (kind or os.environ.get(CLOCK_ENV_VAR, "auto")).lower()
-        if requested not in ("auto", "native", "python"):
-            raise ValueError(f"{CLOCK_ENV_VAR} must be auto, native or python, not {requested!r}")
+        requested = requested_clock_kind(kind)
         library = None if requested == "python" else _native_library()
         if requested == "native" and library is None:
             raise RuntimeError("the native cycle clock is not built (pip install -e . builds it)")
@@ -538,4 +548,4 @@ def clock_for(uc: Uc, model: CostModel, kind: str | None = None) -> CycleClock:
 
 
 __all__ = ["CLOCK_ENV_VAR", "BlockCostCache", "ClockState", "CycleClock", "ExecutionCounts",
-           "StopReason", "clock_for"]
+           "StopReason", "clock_for", "requested_clock_kind"]
