@@ -11,10 +11,12 @@ from __future__ import annotations
 import abc
 import copy
 import math
-from collections.abc import Iterator
-from dataclasses import dataclass, replace
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 
 class PlantParameterError(ValueError):
@@ -48,17 +50,125 @@ class Parameter:
     description: str = ""
 
 
+AffineValues = Callable[[Sequence[float], Sequence[float]], list[float]]
+"""Event values (one per AffineEvent) from the state and input as lists of floats."""
+
+
+def _term_source(coefficient: float, operand: str | None, first: bool) -> str:
+    """``coefficient * operand`` (``operand`` None: the constant) as a term of a sum."""
+    magnitude = repr(abs(coefficient))
+    if operand is None:
+        product = magnitude
+    else:
+        product = operand if abs(coefficient) == 1.0 else f"{magnitude}*{operand}"
+    # a - (c*x) and a + ((-c)*x) round identically, so the sign can move to the operator.
+    if first:
+        return f"-{product}" if coefficient < 0.0 else product
+    return f" - {product}" if coefficient < 0.0 else f" + {product}"
+
+
+def _row_source(c_row: np.ndarray, d_row: np.ndarray, offset: float) -> str:
+    terms: list[str] = []
+    for name, coefficients in (("x", c_row), ("u", d_row)):
+        for index, coefficient in enumerate(coefficients.tolist()):
+            # A zero coefficient adds an exact zero: skipping it changes no value.
+            if coefficient != 0.0:
+                terms.append(_term_source(coefficient, f"{name}[{index}]", not terms))
+    if offset != 0.0 or not terms:
+        terms.append(_term_source(offset, None, not terms))
+    return "".join(terms)
+
+
+def compile_generated(source: str, name: str) -> Callable[..., Any]:
+    """The function ``name`` defined by generated ``source``, which may use only ``max``.
+
+    For straight-line float arithmetic built from AffineEvent expressions: the source holds
+    float literals, operators and local names, nothing from outside.
+    """
+    namespace: dict[str, Any] = {}
+    exec(compile(source, f"<generated {name}>", "exec"), {"__builtins__": {}, "max": max},
+         namespace)
+    function: Callable[..., Any] = namespace[name]
+    return function
+
+
+def compile_affine_values(forms: Sequence[AffineEvent]) -> AffineValues:
+    """One function computing every form's value (each form's ``expression``).
+
+    A loop over coefficient tuples would do the same arithmetic about three times slower;
+    numpy on vectors this short is slower still, and its summation order may vary with
+    the array's memory layout, so equal states would not always give equal values.
+    """
+    source = f"def values(x, u):\n    return [{', '.join(f.expression for f in forms)}]\n"
+    function: AffineValues = compile_generated(source, "values")
+    return function
+
+
+class AffineEvent:
+    """An event function affine in the state and input, or the largest of a few such:
+
+        g(x, u) = max over rows k of (C[k] · x + D[k] · u + e[k])
+
+    One row is a switching surface (a required voltage minus the supply); two rows make an
+    absolute value, |c · x| - e = max(c · x - e, -c · x - e).  ``C`` (rows x states) and
+    ``D`` (rows x inputs, or None for no input terms) are in the event's unit per state or
+    input unit, ``e`` (one per row, or one for all) in the event's unit.  The arrays are
+    stored read-only: like a LinearForm, a form never changes after it is built.
+
+    A solver that knows the form can evaluate the event without calling the plant (the ZOH
+    solver does, at every sample), so ``Plant.event_value`` must return ``value(x, u)``,
+    which is the same arithmetic bit for bit.  Only time-invariant functions qualify.
+    """
+
+    def __init__(self, C: ArrayLike, D: ArrayLike | None = None, e: ArrayLike = 0.0) -> None:
+        c = np.array(C, dtype=float, ndmin=2)
+        rows = c.shape[0]
+        d = np.zeros((rows, 0)) if D is None else np.array(D, dtype=float, ndmin=2)
+        if c.ndim != 2 or d.ndim != 2 or d.shape[0] != rows:
+            raise ValueError(f"inconsistent shapes C{c.shape} D{d.shape}")
+        offsets = np.array(e, dtype=float)
+        if offsets.shape not in ((), (rows,)):
+            raise ValueError(f"e has shape {offsets.shape}, expected () or ({rows},)")
+        offsets = np.broadcast_to(offsets, (rows,)).copy()
+        if not all(np.all(np.isfinite(array)) for array in (c, d, offsets)):
+            raise ValueError("affine event coefficients must be finite")
+        for array in (c, d, offsets):
+            array.setflags(write=False)
+        self.C: np.ndarray = c
+        self.D: np.ndarray = d
+        self.e: np.ndarray = offsets
+        rows_source = [_row_source(c[k], d[k], float(offsets[k])) for k in range(rows)]
+        self.expression = rows_source[0] if rows == 1 else f"max({', '.join(rows_source)})"
+        """g as a Python expression in ``x[i]`` and ``u[j]`` (floats): the coefficients as
+        literals (``repr`` round-trips a float exactly), each row summed left to right
+        (state terms in index order, input terms, the offset).  Every evaluation of the
+        form (``value``, a solver's compiled scan) is this expression, so all agree."""
+        # Compiled on first use: building a plant should not pay for every mode's events.
+        self._values: AffineValues | None = None
+
+    def value(self, x: Sequence[float] | np.ndarray, u: Sequence[float] | np.ndarray) -> float:
+        """g at state ``x`` and input ``u`` (the event's unit)."""
+        values = self._values
+        if values is None:
+            values = self._values = compile_affine_values([self])
+        xs = x.tolist() if isinstance(x, np.ndarray) else x
+        us = u.tolist() if isinstance(u, np.ndarray) else u
+        return values(xs, us)[0]
+
+
 @dataclass(frozen=True)
 class EventSpec:
     """A discontinuity located by the solver: fires when ``event_value`` crosses zero.
 
     ``direction`` is +1 for rising crossings only, -1 for falling only, 0 for both.
     After the crossing the solver calls ``Plant.on_event``, which returns the new state
-    and may switch the plant's discrete mode.
+    and may switch the plant's discrete mode.  ``affine`` optionally declares the event
+    function's closed form (see AffineEvent); it takes no part in comparisons.
     """
 
     name: str
     direction: int = 0
+    affine: AffineEvent | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         if self.direction not in (-1, 0, 1):
@@ -199,7 +309,12 @@ class Plant(abc.ABC):
         return ()
 
     def event_value(self, name: str, t_s: float, x: np.ndarray, u: np.ndarray) -> float:
-        """The zero-crossing function of event ``name`` at ``t_s`` (s)."""
+        """The zero-crossing function of event ``name`` at ``t_s`` (s).
+
+        The default evaluates an event declared with an ``affine`` form."""
+        for spec in self.events():
+            if spec.name == name and spec.affine is not None:
+                return spec.affine.value(x, u)
         known = ", ".join(e.name for e in self.events()) or "(none)"
         raise UnknownNameError(f"{type(self).__name__} has no event {name!r}; "
                                f"known events: {known}")

@@ -64,6 +64,7 @@ class PlantRunner:
         self.state = np.asarray(self.plant.on_inputs(0.0, self.state, self.inputs), dtype=float)
         self.events: list[PlantEventRecord] = []
         self.syncs = 0
+        self._output_values: list[float] | None = None
         for name in self._event_sinks:
             self._levels[name] = self._initial_level(name)
 
@@ -95,6 +96,7 @@ class PlantRunner:
             time_s, state, located = self.solver.advance(
                 self.plant, self.time_s, self.state, self.inputs, target_s, stop_at_event=True)
             self.time_s, self.state = time_s, np.asarray(state, dtype=float)
+            self._output_values = None  # an event sink may read the outputs at the event
             for event in located:
                 self._notify(event.name, event.time_s, cycles)
             if not located:
@@ -102,6 +104,7 @@ class PlantRunner:
         self.time_s = target_s
         self.cycles = cycles
         self.syncs += 1
+        self._output_values = None
         for listener in self.on_commit:
             listener(cycles)
 
@@ -122,13 +125,27 @@ class PlantRunner:
             for sink in sinks:
                 sink(cycle, level)
 
+    def output_values(self) -> list[float]:
+        """Every plant output at the committed instant, as floats (the caller must not
+        modify the list).
+
+        Computed once per instant: the trace recorder and a port reading the same sync
+        share one call of ``plant.output``.
+        """
+        values = self._output_values
+        if values is None:
+            values = np.asarray(self.plant.output(self.time_s, self.state, self.inputs),
+                                dtype=float).tolist()
+            self._output_values = values
+        return values
+
     def output(self, index: int) -> float:
         """Plant output ``index`` at the committed instant."""
-        return float(self.plant.output(self.time_s, self.state, self.inputs)[index])
+        return self.output_values()[index]
 
     def outputs(self) -> np.ndarray:
-        """Every plant output at the committed instant."""
-        return np.asarray(self.plant.output(self.time_s, self.state, self.inputs), dtype=float)
+        """Every plant output at the committed instant (a new array)."""
+        return np.array(self.output_values())
 
     def set_input(self, index: int, value: float, cycles: int) -> None:
         """Change input ``index`` at ``cycles`` (after advancing to that instant)."""
@@ -139,6 +156,7 @@ class PlantRunner:
         self.inputs[index] = value
         self.state = np.asarray(self.plant.on_inputs(self.time_s, self.state, self.inputs),
                                 dtype=float)
+        self._output_values = None
         self.schedule_lookahead(cycles)
 
     # --- looking ahead for observable events -------------------------------------------

@@ -94,9 +94,9 @@ class Recorder:
         assert self._runner is not None
         if self.paused:
             return
-        values = self._runner.outputs()
+        values = self._runner.output_values()
         for index, channel in self._plant_channels:
-            channel.record(cycle, float(values[index]))
+            channel.record(cycle, values[index])
 
     def _add_pin(self, pin_name: str) -> None:
         port_name, _, pin_text = pin_name.rpartition(".")

@@ -52,7 +52,15 @@ import math
 
 import numpy as np
 
-from cosim.analog.plant import EventSpec, LinearForm, Parameter, Plant, Signal, parameter_table
+from cosim.analog.plant import (
+    AffineEvent,
+    EventSpec,
+    LinearForm,
+    Parameter,
+    Plant,
+    Signal,
+    parameter_table,
+)
 
 METRES_PER_INCH = 0.0254
 LINEAR, SATURATED_HIGH, SATURATED_LOW = 0, 1, -1
@@ -158,10 +166,16 @@ class DiskActuator(Plant):
         self._vlimit = self.param("velocity_limit_m_s")
         self._forms = {mode: self._build_form(mode)
                        for mode in (LINEAR, SATURATED_HIGH, SATURATED_LOW)}
+        # [C D] per mode: the outputs in one product (each sync records all six).
+        self._output_matrices = {mode: np.hstack((form.C, form.D))
+                                 for mode, form in self._forms.items()}
+        self._affine = self._build_event_forms()
+        overspeed = EventSpec("overspeed", +1, self._affine["overspeed"])
         self._events = {
-            LINEAR: (EventSpec("saturate", +1), EventSpec("overspeed", +1)),
-            SATURATED_HIGH: (EventSpec("desaturate_high", -1), EventSpec("overspeed", +1)),
-            SATURATED_LOW: (EventSpec("desaturate_low", +1), EventSpec("overspeed", +1)),
+            mode: (EventSpec(name, direction, self._affine[name]), overspeed)
+            for mode, name, direction in ((LINEAR, "saturate", +1),
+                                          (SATURATED_HIGH, "desaturate_high", -1),
+                                          (SATURATED_LOW, "desaturate_low", +1))
         }
         self._reset_modes()
 
@@ -219,6 +233,27 @@ class DiskActuator(Plant):
         row[3] = self.back_emf_V_per_m_s
         return row
 
+    def _build_event_forms(self) -> dict[str, AffineEvent]:
+        """Every event function as an AffineEvent (see ``event_value``), by name.
+
+        They are affine in the state (|.| is the larger of two affine rows), which lets the
+        ZOH solver evaluate them at its samples in one compiled function.
+        """
+        n = len(self.states)
+        v_req = self._required_voltage_row(n)
+        supply = np.zeros(n)
+        supply[4] = 1.0
+        speed = np.zeros(n)
+        speed[3] = 1.0
+        if self.resonant:
+            speed[6] = 1.0
+        return {
+            "saturate": AffineEvent(C=[v_req - supply, -v_req - supply]),
+            "desaturate_high": AffineEvent(C=[v_req - supply], e=DESATURATION_HYSTERESIS_V),
+            "desaturate_low": AffineEvent(C=[v_req + supply], e=-DESATURATION_HYSTERESIS_V),
+            "overspeed": AffineEvent(C=[speed, -speed], e=-self._vlimit),
+        }
+
     def _reset_modes(self) -> None:
         self.mode = LINEAR
         self.overspeed_count = 0
@@ -238,6 +273,10 @@ class DiskActuator(Plant):
         """The (A, B, C, D) of the current amplifier mode."""
         return self._forms[self.mode]
 
+    def output(self, t_s: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """C x + D u of the current mode (units of ``outputs``)."""
+        return self._output_matrices[self.mode].dot(np.concatenate((x, u)))
+
     def derivatives(self, t_s: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """dx/dt in the current mode (state units per second)."""
         form = self._forms[self.mode]
@@ -249,8 +288,9 @@ class DiskActuator(Plant):
 
     def required_voltage_V(self, x: np.ndarray) -> float:
         """The bridge voltage (V) the linear current loop needs in state ``x``."""
+        # Summed like the saturation events' rows, so its sign agrees with theirs.
         lw = self._inductance_H * self._bandwidth_rad_s
-        return (lw * (float(x[0]) - float(x[1])) + self.resistance_total_ohm * float(x[1])
+        return (lw * float(x[0]) + (self.resistance_total_ohm - lw) * float(x[1])
                 + self.back_emf_V_per_m_s * float(x[3]))
 
     def head_velocity_m_s(self, x: np.ndarray) -> float:
@@ -262,18 +302,12 @@ class DiskActuator(Plant):
 
         ``saturate`` (linear mode, rising): |v_req| - supply; ``desaturate_high``/``_low``
         (saturated modes): v_req -/+ supply with the hysteresis; ``overspeed`` (rising):
-        |head velocity| - velocity_limit_m_s.
+        |head velocity| - velocity_limit_m_s.  Each is its AffineEvent's value.
         """
-        if name == "overspeed":
-            return abs(self.head_velocity_m_s(x)) - self._vlimit
-        supply = float(x[4])
-        if name == "saturate":
-            return abs(self.required_voltage_V(x)) - supply
-        if name == "desaturate_high":
-            return self.required_voltage_V(x) - supply + DESATURATION_HYSTERESIS_V
-        if name == "desaturate_low":
-            return self.required_voltage_V(x) + supply - DESATURATION_HYSTERESIS_V
-        return super().event_value(name, t_s, x, u)
+        form = self._affine.get(name)
+        if form is None:
+            return super().event_value(name, t_s, x, u)
+        return form.value(x, u)
 
     def on_event(self, name: str, t_s: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Switches the amplifier mode or counts an overspeed; the state is continuous."""

@@ -39,6 +39,10 @@ class RlcLowPass(Plant):
         """The state-space form above."""
         return self._linear
 
+    def output(self, t_s: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """The capacitor voltage (V): C x, D being zero."""
+        return self._linear.C.dot(x)
+
     def derivatives(self, t_s: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """(di/dt in A/s, dv_C/dt in V/s)."""
         return self._linear.A @ x + self._linear.B @ u

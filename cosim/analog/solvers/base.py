@@ -41,11 +41,17 @@ class Solver(Protocol):
         ...
 
 
+_FLOAT64 = np.dtype(float)
+
+
 def checked_arguments(plant: Plant, t0_s: float, x0: np.ndarray, u: np.ndarray,
                       t1_s: float) -> tuple[np.ndarray, np.ndarray]:
     """``x0`` and ``u`` as float vectors of the plant's sizes; rejects t1_s < t0_s (s)."""
-    x0 = np.asarray(x0, dtype=float)
-    u = np.asarray(u, dtype=float)
+    # The lockstep passes float arrays at every sync: skip asarray's argument parsing then.
+    if type(x0) is not np.ndarray or x0.dtype is not _FLOAT64:
+        x0 = np.asarray(x0, dtype=float)
+    if type(u) is not np.ndarray or u.dtype is not _FLOAT64:
+        u = np.asarray(u, dtype=float)
     if x0.shape != (len(plant.states),):
         raise ValueError(f"{type(plant).__name__}: state has shape {x0.shape}, "
                          f"expected ({len(plant.states)},)")

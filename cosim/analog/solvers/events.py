@@ -20,7 +20,7 @@ from collections.abc import Callable
 import numpy as np
 from scipy.optimize import brentq
 
-from cosim.analog.plant import EventSpec, Plant
+from cosim.analog.plant import AffineEvent, EventSpec, Plant, compile_generated
 from cosim.analog.solvers.base import AdvanceResult, LocatedEvent, SolverError
 
 # brentq refuses relative tolerances below four machine epsilons.
@@ -28,6 +28,9 @@ _BRENTQ_RTOL = 4.0 * float(np.finfo(float).eps)
 
 StateAt = Callable[[float], np.ndarray]
 """The state at ``s`` seconds after the start of the step being searched."""
+
+AffineScan = Callable[[list[float], list[list[float]], list[float]], bool]
+"""(start state, later states, input), all lists of floats: whether any event crosses."""
 
 Segment = Callable[[Plant, float, np.ndarray, np.ndarray, float],
                    tuple[float, np.ndarray, EventSpec | None]]
@@ -40,6 +43,34 @@ def crossed(direction: int, before: float, after: float) -> bool:
     if direction >= 0 and before < 0.0 <= after:
         return True
     return direction <= 0 and before > 0.0 >= after
+
+
+_CROSSING_SOURCE = {+1: "{a} < 0.0 <= {b}", -1: "{a} > 0.0 >= {b}",
+                    0: "({a} < 0.0 <= {b} or {a} > 0.0 >= {b})"}
+
+
+def compile_affine_scan(forms: tuple[AffineEvent, ...], directions: tuple[int, ...]) -> AffineScan:
+    """One function telling whether any of these affine events crosses (as ``crossed``)
+    between consecutive states of a sampled interval.
+
+    It evaluates every form's ``expression``, so the values are the bits ``value`` and
+    ``Plant.event_value`` give; compiled, because a scan runs at every synchronisation and
+    calling a function per event and sample costs several times the arithmetic.
+    """
+    before = [f"g{j}" for j in range(len(forms))]
+    after = [f"h{j}" for j in range(len(forms))]
+    crossings = " or ".join(_CROSSING_SOURCE[direction].format(a=a, b=b)
+                            for direction, a, b in zip(directions, before, after, strict=True))
+    lines = ["def scan(x, later, u):"]
+    lines += [f"    {g} = {form.expression}" for g, form in zip(before, forms, strict=True)]
+    lines.append("    for x in later:")
+    lines += [f"        {h} = {form.expression}" for h, form in zip(after, forms, strict=True)]
+    lines.append(f"        if {crossings}:")
+    lines.append("            return True")
+    lines.append(f"        {', '.join(before)} = {', '.join(after)}")
+    lines.append("    return False")
+    function: AffineScan = compile_generated("\n".join(lines) + "\n", "scan")
+    return function
 
 
 class EventScanner:

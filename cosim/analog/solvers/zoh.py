@@ -3,7 +3,11 @@
 Events on a linear plant are found by sampling the closed-form solution across the
 interval and refining sign changes with brentq on that same closed form.  The sample
 spacing follows the plant's fastest mode; the common case, an interval short against
-every time constant, costs only the two end points.
+every time constant, costs only the two end points.  Every sample state of an interval
+comes out of one matrix product (``ZohDiscretisation.states_along``).  When every event of
+the plant declares its affine form (``EventSpec.affine``), the samples are evaluated by
+one compiled function instead of a call to ``event_value`` per event and sample; the
+values are the same bits, so where a crossing is found does not change.
 """
 
 from __future__ import annotations
@@ -12,9 +16,14 @@ import math
 
 import numpy as np
 
-from cosim.analog.plant import EventSpec, LinearForm, Plant
+from cosim.analog.plant import AffineEvent, EventSpec, LinearForm, Plant
 from cosim.analog.solvers.base import AdvanceResult, SolverError, checked_arguments
-from cosim.analog.solvers.events import EventScanner, advance_with_events
+from cosim.analog.solvers.events import (
+    AffineScan,
+    EventScanner,
+    advance_with_events,
+    compile_affine_scan,
+)
 from cosim.analog.solvers.zoh_discretisation import ZohDiscretisation
 
 # Half a time constant of the fastest mode (about 1/12 of the period of an oscillatory
@@ -24,6 +33,8 @@ _SAMPLES_PER_FASTEST_TIME_CONSTANT = 2.0
 # Linear forms whose discretisation is kept: a plant with two bridges, friction and stop
 # modes switches among about 50 (each costs ~130 µs to rebuild, a few kB to keep).
 _FORMS_KEPT = 64
+# Compiled affine event sets kept (one per plant mode, typically).
+_EVENT_SETS_KEPT = 64
 
 
 class ZohSolver:
@@ -31,7 +42,8 @@ class ZohSolver:
 
     ``fast_path`` enables the eigendecomposition route for arbitrary interval lengths
     when the eigenvector matrix's (scale-free) condition number is at most
-    ``max_condition``; otherwise scipy's expm is used, cached per interval length.
+    ``max_condition``; otherwise scipy's expm is used.  Either way the propagation
+    matrices are cached per interval length.
     """
 
     def __init__(self, *, cache_size: int = 256, fast_path: bool = True,
@@ -47,6 +59,10 @@ class ZohSolver:
         self._last: ZohDiscretisation | None = None
         # A plant whose mode switches between a few linear forms keeps each one's cache.
         self._forms: dict[int, tuple[LinearForm, ZohDiscretisation]] = {}
+        # The last event set seen and its compiled scan (None: not every event is affine).
+        self._last_specs: tuple[EventSpec, ...] | None = None
+        self._last_scan: AffineScan | None = None
+        self._scans: dict[tuple[int, ...], tuple[tuple[AffineEvent, ...], AffineScan]] = {}
 
     def discretisation(self, plant: Plant) -> ZohDiscretisation:
         """The discretisation of the plant's current linear form (built once per form)."""
@@ -86,31 +102,61 @@ class ZohSolver:
         wanted = math.ceil(h_s * disc.fastest_rate_per_s * _SAMPLES_PER_FASTEST_TIME_CONSTANT)
         return min(self.max_event_samples, max(1, wanted))
 
+    def _affine_scan(self, plant: Plant, specs: tuple[EventSpec, ...]) -> AffineScan | None:
+        """The compiled scan of ``specs`` when every one declares its affine form, else None."""
+        if specs is self._last_specs:
+            return self._last_scan
+        scan: AffineScan | None = None
+        forms = tuple(spec.affine for spec in specs if spec.affine is not None)
+        if len(forms) == len(specs):
+            directions = tuple(spec.direction for spec in specs)
+            key = (*map(id, forms), *directions)
+            entry = self._scans.get(key)
+            if entry is None:
+                n, m = len(plant.states), len(plant.inputs)
+                for spec, form in zip(specs, forms, strict=True):
+                    if form.C.shape[1] != n or form.D.shape[1] not in (0, m):
+                        raise SolverError(
+                            f"{type(plant).__name__}: affine event {spec.name!r} has "
+                            f"C{form.C.shape} and D{form.D.shape} for {n} states, {m} inputs")
+                # The forms stay referenced by the entry, so their ids cannot be reused.
+                entry = (forms, compile_affine_scan(forms, directions))
+                if len(self._scans) >= _EVENT_SETS_KEPT:
+                    self._scans.pop(next(iter(self._scans)))
+                self._scans[key] = entry
+            scan = entry[1]
+        self._last_specs, self._last_scan = specs, scan
+        return scan
+
     def _segment(self, plant: Plant, t_a_s: float, x_a: np.ndarray, u: np.ndarray,
                  t1_s: float) -> tuple[float, np.ndarray, EventSpec | None]:
         h_s = t1_s - t_a_s
         if h_s <= 0.0:
             return t1_s, x_a, None
         disc = self.discretisation(plant)
-        scanner = EventScanner(plant, u, self.event_time_tolerance_s)
-        x_end = disc.propagate(x_a, u, h_s)
+        specs = plant.events()
+        if not specs:  # the mode an event switched to may have none
+            return t1_s, disc.propagate(x_a, u, h_s), None
         samples = self._sample_count(disc, h_s)
+        states = disc.states_along(x_a, u, h_s, samples)
+        scan = self._affine_scan(plant, specs)
+        if scan is not None and not scan(x_a.tolist(), states.tolist(), u.tolist()):
+            return t1_s, states[-1], None
+        # A crossing (or events without affine forms): locate it through event_value, which
+        # gives the same values the scan saw.
+        scanner = EventScanner(plant, u, self.event_time_tolerance_s)
         t_prev_s, g_prev = t_a_s, scanner.values(t_a_s, x_a)
-        for k in range(1, samples + 1):
-            # Every sample is taken from x_a directly (not chained), so no error builds up.
-            last = k == samples
-            tau_s = h_s if last else h_s * k / samples
-            t_s = t1_s if last else t_a_s + tau_s
-            x_k = x_end if last else disc.state_at(x_a, u, tau_s)
-            g_k = scanner.values(t_s, x_k)
+        for k in range(samples):
+            t_s = t1_s if k == samples - 1 else t_a_s + h_s * (k + 1) / samples
+            g_k = scanner.values(t_s, states[k])
             offset_s = t_prev_s - t_a_s
 
             def state_at(s: float, offset_s: float = offset_s) -> np.ndarray:
                 return disc.state_at(x_a, u, offset_s + s)
 
-            hit = scanner.first_crossing(t_prev_s, g_prev, t_s, x_k, g_k, state_at)
+            hit = scanner.first_crossing(t_prev_s, g_prev, t_s, states[k], g_k, state_at)
             if hit is not None:
                 spec, t_event_s, x_event = hit
                 return t_event_s, x_event, spec
             t_prev_s, g_prev = t_s, g_k
-        return t1_s, x_end, None
+        return t1_s, states[-1], None

@@ -6,9 +6,18 @@ eigenvector matrix V, A = V Λ V⁻¹ gives Φ(h) - I = V diag(expm1(λh)) V⁻�
 Γ(h) = V diag(expm1(λh)/λ) V⁻¹ B (h for λ = 0) without calling expm.  Φ - I is stored
 instead of Φ so that short steps add a small, accurately computed change to x0.
 
-The eigen route works on vectors only (it never forms Φ), which is cheaper than even a
-cache hit on stored matrices would be worth, and it makes each result a pure function of
-(x0, u, h): no cache state can change a single bit.  Only the expm fallback is cached.
+Both routes end in one real matrix per interval, M(h) = [Φ(h) - I, Γ(h)], applied as
+x0 + M(h) [x0; u].  On a small plant a numpy call costs far more than its arithmetic, so
+M is kept per interval length: a hit costs three numpy calls (``ndarray.dot``, whose
+dispatch is half that of ``@`` at these sizes), where the modal vector route took eleven.
+Interval lengths repeat in a co-simulation (the same cycle counts between the same
+accesses); where they differ only in their last bits, a miss costs about what the vector
+route did.  Results stay a pure function of (x0, u, h): M(h) is a function of h alone,
+and a hit returns the very matrix a miss would build.
+
+An event scan needs the state at several fractions of one interval; ``states_along``
+returns all of them from one stacked matrix (kept under the same interval length) in one
+matrix product.
 """
 
 from __future__ import annotations
@@ -24,6 +33,9 @@ from cosim.analog.plant import LinearForm
 # Eigenvalues smaller than this are exact zeros of A in practice (a free integrator);
 # dividing by them would overflow, and their Γ entry is just h.
 _ZERO_RATE_PER_S = 1e-290
+# Besides at most ``cache_size`` interval lengths, at most this many matrices per length on
+# average: an event scan of a long interval keeps up to 64 (one per sample).
+_MATRICES_PER_LENGTH = 4
 
 
 def _equilibrated_condition(vectors: np.ndarray) -> float:
@@ -40,8 +52,14 @@ def _equilibrated_condition(vectors: np.ndarray) -> float:
     return float(np.linalg.cond(scaled))
 
 
+def sample_offsets_s(h_s: float, samples: int) -> list[float]:
+    """Offsets (s) into an interval of ``h_s`` where an event scan samples: k h / samples
+    for k = 1..samples, the last one exactly ``h_s``."""
+    return [h_s * k / samples for k in range(1, samples)] + [h_s]
+
+
 class ZohDiscretisation:
-    """Φ(h) - I and Γ(h) of one LinearForm, for arbitrary interval lengths h (s)."""
+    """[Φ(h) - I, Γ(h)] of one LinearForm, for arbitrary interval lengths h (s)."""
 
     def __init__(self, form: LinearForm, *, cache_size: int = 256, fast_path: bool = True,
                  max_condition: float = 1e3) -> None:
@@ -52,8 +70,12 @@ class ZohDiscretisation:
         self._augmented = np.zeros((self.n_states + self.n_inputs,) * 2)
         self._augmented[: self.n_states, : self.n_states] = a
         self._augmented[: self.n_states, self.n_states:] = b
-        self._cache: OrderedDict[float, tuple[np.ndarray, np.ndarray]] = OrderedDict()
+        # (h, samples) -> M at every sample offset, stacked (see ``states_along``).
+        self._cache: OrderedDict[tuple[float, int], np.ndarray] = OrderedDict()
+        # h -> the (Φ - I, Γ) views ``matrices`` returned, so a hit returns the same ones.
+        self._views: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self._cache_size = cache_size
+        self._cached_matrices = 0
 
         eigenvalues, vectors = np.linalg.eig(a)
         finite = bool(np.all(np.isfinite(eigenvalues)))
@@ -64,67 +86,112 @@ class ZohDiscretisation:
             self._prepare_eigen(eigenvalues, vectors)
 
     def _prepare_eigen(self, eigenvalues: np.ndarray, vectors: np.ndarray) -> None:
-        # numpy returns real arrays when every eigenvalue is real: keep the cheaper
-        # real arithmetic then, and take the real part of complex results otherwise.
-        self._complex = np.iscomplexobj(eigenvalues)
+        # Mode j adds expm1(λ_j h) v_j [w_j, (V⁻¹B)_j / λ_j] to M(h) (v_j column j of V,
+        # w_j row j of V⁻¹); a zero mode adds h v_j [0, (V⁻¹B)_j], its limit.  Each part is
+        # flattened into one row of K, so M at several h is one product coefficients @ K.
         n, m = self.n_states, self.n_inputs
         zero = np.abs(eigenvalues) < _ZERO_RATE_PER_S
-        inv_lam = np.where(zero, 0.0, 1.0 / np.where(zero, 1.0, eigenvalues))
         v_inv = np.linalg.inv(vectors)
-        # Both modal terms in one pass: with q = [V⁻¹ x0; V⁻¹ B u] (stacked),
-        # x(h) - x0 = [V V] @ ([expm1(λh); expm1(λh)/λ] * q).
-        self._lam2 = np.concatenate((eigenvalues, eigenvalues))
-        self._scale2 = np.concatenate((np.ones(n), inv_lam))
-        self._zero2 = np.concatenate((np.zeros(n), zero.astype(float)))
+        v_inv_b = v_inv @ self._b
+        inv_lam = np.where(zero, 0.0, 1.0 / np.where(zero, 1.0, eigenvalues))
+        rows = np.concatenate((v_inv, v_inv_b * inv_lam[:, None]), axis=1)
+        parts = (vectors.T[:, :, None] * rows[:, None, :]).reshape(n, n * (n + m))
+        self._rates = eigenvalues[~zero]
+        # numpy returns real arrays when every eigenvalue is real: then so is every product.
+        # Otherwise Re(c @ K) = c.view(float) @ K2, with K2 interleaving Re K and -Im K.
+        self._complex = np.iscomplexobj(eigenvalues)
+        modal = parts[~zero]
+        if self._complex:
+            modal = np.stack((modal.real, -modal.imag), axis=1).reshape(-1, n * (n + m))
         self._has_zero = bool(np.any(zero))
-        dtype = complex if self._complex else float
-        self._to_modal = np.zeros((2 * n, n + m), dtype=dtype)
-        self._to_modal[:n, :n] = v_inv
-        self._to_modal[n:, n:] = v_inv @ self._b
-        self._from_modal = np.hstack((vectors, vectors))
-
-    def _eigen_change(self, x0: np.ndarray, u: np.ndarray, h_s: float) -> np.ndarray:
-        coefficients = np.expm1(self._lam2 * h_s) * self._scale2
         if self._has_zero:
-            # expm1(0·h)/0 is replaced by its limit h.
-            coefficients = coefficients + self._zero2 * h_s
-        change = self._from_modal @ (coefficients * (self._to_modal @ np.concatenate((x0, u))))
-        return change.real if self._complex else change
+            at_zero = (vectors.T[zero][:, :, None] * np.concatenate(
+                (np.zeros((int(zero.sum()), n)), v_inv_b[zero]), axis=1)[:, None, :])
+            # A real matrix's zero eigenvalue has a real eigenvector: .real drops zeros only.
+            modal = np.concatenate((modal, at_zero.sum(axis=0).real.reshape(1, -1)))
+        self._modal_parts = np.ascontiguousarray(modal, dtype=float)
 
-    def _expm_matrices(self, h_s: float) -> tuple[np.ndarray, np.ndarray]:
+    # --- building M -------------------------------------------------------------------
+
+    def _eigen_stack(self, offsets_s: list[float]) -> np.ndarray:
+        """M at every offset, shape (len(offsets), n (n + m)), by the eigen route."""
+        taus = np.array(offsets_s)
+        coefficients = np.expm1(np.multiply.outer(taus, self._rates))
+        if self._complex:
+            coefficients = coefficients.view(float)
+        if self._has_zero:
+            coefficients = np.concatenate((coefficients, taus[:, None]), axis=1)
+        result: np.ndarray = coefficients.dot(self._modal_parts)
+        return result
+
+    def _expm_matrix(self, h_s: float) -> np.ndarray:
         full = scipy.linalg.expm(self._augmented * h_s)
         n = self.n_states
-        return full[:n, :n] - np.eye(n), full[:n, n:].copy()
+        change = full[:n, :]
+        change[:, :n] -= np.eye(n)
+        return change
+
+    def _build(self, offsets_s: list[float]) -> np.ndarray:
+        """M at every offset, stacked into one C-contiguous (len(offsets) n, n + m) array."""
+        if self.uses_eigen:
+            stack = self._eigen_stack(offsets_s)
+        else:
+            stack = np.array([self._expm_matrix(tau_s) for tau_s in offsets_s])
+        # Both are C-contiguous already, so the reshape is a view.
+        return stack.reshape(-1, self.n_states + self.n_inputs)
+
+    def _stacked(self, h_s: float, samples: int) -> np.ndarray:
+        """M at every ``sample_offsets_s(h_s, samples)``, stacked, from the LRU cache."""
+        key = (h_s, samples)
+        stacked = self._cache.get(key)
+        if stacked is not None:
+            self._cache.move_to_end(key)
+            return stacked
+        stacked = self._build(sample_offsets_s(h_s, samples))
+        stacked.setflags(write=False)
+        self._cache[key] = stacked
+        self._cached_matrices += samples
+        while len(self._cache) > 1 and (
+                len(self._cache) > self._cache_size
+                or self._cached_matrices > _MATRICES_PER_LENGTH * self._cache_size):
+            evicted_key, _ = self._cache.popitem(last=False)
+            self._cached_matrices -= evicted_key[1]
+            if evicted_key[1] == 1:
+                self._views.pop(evicted_key[0], None)
+        return stacked
+
+    # --- using M ----------------------------------------------------------------------
 
     def matrices(self, h_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """(Φ(h) - I, Γ(h)) for interval ``h_s`` (s) by expm, from a bounded LRU cache."""
-        entry = self._cache.get(h_s)
-        if entry is not None:
-            self._cache.move_to_end(h_s)
-            return entry
-        entry = self._expm_matrices(h_s)
-        for matrix in entry:
-            matrix.setflags(write=False)
-        self._cache[h_s] = entry
-        if len(self._cache) > self._cache_size:
-            self._cache.popitem(last=False)
-        return entry
+        """(Φ(h) - I, Γ(h)) for interval ``h_s`` (s), read-only, from a bounded LRU cache."""
+        stacked = self._stacked(h_s, 1)
+        views = self._views.get(h_s)
+        if views is None:
+            n = self.n_states
+            views = self._views[h_s] = (stacked[:, :n], stacked[:, n:])
+        return views
 
     def propagate(self, x0: np.ndarray, u: np.ndarray, h_s: float) -> np.ndarray:
         """The state ``h_s`` seconds after ``x0`` with ``u`` held (a new array)."""
-        if self.uses_eigen:
-            return x0 + self._eigen_change(x0, u, h_s)
-        phi_minus_i, gamma = self.matrices(h_s)
-        return x0 + phi_minus_i @ x0 + gamma @ u
+        return x0 + self._stacked(h_s, 1).dot(np.concatenate((x0, u)))
+
+    def states_along(self, x0: np.ndarray, u: np.ndarray, h_s: float,
+                     samples: int) -> np.ndarray:
+        """States at ``sample_offsets_s(h_s, samples)`` after ``x0``, one row each.
+
+        The last row is the state at ``h_s``.  Each row is computed from ``x0`` directly
+        (not chained), so no error builds up along the interval.
+        """
+        change = self._stacked(h_s, samples).dot(np.concatenate((x0, u)))
+        return change.reshape(samples, self.n_states) + x0
 
     def state_at(self, x0: np.ndarray, u: np.ndarray, h_s: float) -> np.ndarray:
         """Like ``propagate``, but never filling the cache: for one-off times (root finding)."""
-        if self.uses_eigen:
-            return x0 + self._eigen_change(x0, u, h_s)
-        entry = self._cache.get(h_s)
-        phi_minus_i, gamma = entry if entry is not None else self._expm_matrices(h_s)
-        return x0 + phi_minus_i @ x0 + gamma @ u
+        change = self._cache.get((h_s, 1))
+        if change is None:
+            change = self._build([h_s])
+        return x0 + change.dot(np.concatenate((x0, u)))
 
     def cached_lengths(self) -> int:
-        """How many interval lengths currently have cached expm matrices."""
+        """How many (interval length, sample count) pairs currently have cached matrices."""
         return len(self._cache)
