@@ -161,6 +161,7 @@ class Cpu:
             arm.UC_ARM_REG_MSP, arm.UC_ARM_REG_PSP, arm.UC_ARM_REG_LR, arm.UC_ARM_REG_PC])
         self._alignment_hook: int | None = None
         self._pause: _Pause | None = None
+        self._wfi_at: dict[int, bool] = {}  # whether a WFI is at an address (code_changed clears)
         self._fault: FaultInfo | None = None
         self._access: tuple[bool, int] | None = None  # (is_write, address) awaiting replay
         self._access_cycles = 0
@@ -285,6 +286,7 @@ class Cpu:
         self.clock.forget_costs()
         self.engine.forget_vectors()
         self._locator.forget()
+        self._wfi_at.clear()
 
     def registers(self) -> dict[str, int]:
         """r0-r12, sp, lr, pc and xpsr."""
@@ -504,7 +506,11 @@ class Cpu:
         ran (a stop from another thread at a block's start may follow a WFI too)."""
         if block is None or not block.address <= pc - 2 < block.address + block.size_bytes:
             return False
-        return int.from_bytes(self.uc.mem_read(pc - 2, 2), "little") == WFI
+        known = self._wfi_at.get(pc - 2)
+        if known is None:  # read once per address: a sleeping loop stops here every turn
+            known = int.from_bytes(self.uc.mem_read(pc - 2, 2), "little") == WFI
+            self._wfi_at[pc - 2] = known
+        return known
 
     def _on_clock_stop(self, reason: StopReason, pc: int, target: int | None) -> int | None:
         clock = self.clock
