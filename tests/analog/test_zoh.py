@@ -184,3 +184,61 @@ def test_advance_does_not_modify_its_arguments() -> None:
     _, x1, _ = ZohSolver().advance(plant, 0.0, x0, u, 1e-3)
     np.testing.assert_array_equal(x0, [1e-3, 0.0])
     assert x1 is not x0
+
+
+def test_states_along_an_interval_are_the_states_at_its_samples() -> None:
+    plant = TwoMassChain()
+    disc = ZohSolver().discretisation(plant)
+    x0, u = np.array([1e-3, 0.0, -2e-3, 0.1]), np.array([0.5])
+    states = disc.states_along(x0, u, 2e-3, 4)
+    assert states.shape == (4, 4)
+    for k, row in enumerate(states, start=1):
+        _assert_within(row, disc.state_at(x0, u, 2e-3 * k / 4), 1e-15 * np.array([5e-3, 1.0,
+                                                                                   5e-3, 1.0]))
+    # The last row is the end state, and a cached interval gives the propagated bits.
+    np.testing.assert_array_equal(disc.states_along(x0, u, 2e-3, 1)[0],
+                                  disc.propagate(x0, u, 2e-3))
+
+
+@pytest.mark.parametrize("fast_path", [True, False])
+def test_a_cache_hit_gives_the_bits_of_a_fresh_solver(fast_path: bool) -> None:
+    # Results are a pure function of (x0, u, h): what the cache holds never shows.
+    plant = TwoMassChain()
+    warm = ZohSolver(fast_path=fast_path, cache_size=8)
+    x0, u = np.array([1e-3, 0.0, -2e-3, 0.1]), np.array([1.0])
+    for h_s in (1e-4, 2e-4, 1e-4, 3e-4):
+        warm.advance(plant, 0.0, x0, u, h_s)
+    for h_s in (1e-4, 3e-4, 5e-4):
+        _, from_warm, _ = warm.advance(plant, 0.0, x0, u, h_s)
+        _, from_cold, _ = ZohSolver(fast_path=fast_path).advance(plant, 0.0, x0, u, h_s)
+        assert from_warm.tobytes() == from_cold.tobytes()
+
+
+def test_eigen_route_with_complex_real_and_zero_modes_agrees_with_expm() -> None:
+    # The disk actuator's linear mode: two real poles, a complex pair and a zero mode.
+    from cosim.analog.models.disk_actuator import DiskActuator
+
+    plant = DiskActuator()
+    fast, exact = ZohSolver(), ZohSolver(fast_path=False)
+    eigenvalues = np.linalg.eigvals(plant.linear().A)
+    assert np.any(eigenvalues == 0.0) and np.any(eigenvalues.imag != 0.0)
+    assert fast.discretisation(plant).uses_eigen
+    x0 = np.array([0.3, 0.2, 1e-3, 0.5, 12.0])
+    for h_s in (1e-7, 2.775e-6, 4.1667e-5, 1e-3):
+        a, b = fast.discretisation(plant), exact.discretisation(plant)
+        u = np.array([2.0])
+        _assert_within(a.propagate(x0, u, h_s), b.propagate(x0, u, h_s),
+                       1e-13 * np.array([1.0, 1.0, 1e-2, 1.0, 12.0]))
+
+
+def test_cache_holds_at_most_cache_size_lengths_and_four_matrices_each() -> None:
+    plant = MassSpringDamper()
+    disc = ZohSolver(cache_size=4).discretisation(plant)
+    x0, u = np.zeros(2), np.ones(1)
+    for k in range(1, 10):
+        disc.states_along(x0, u, 1e-4 * k, 8)  # eight matrices per length
+    assert disc.cached_lengths() == 2  # 16 matrices = 4 lengths x 4
+    phi_minus_i, gamma = disc.matrices(1e-4)
+    assert disc.matrices(1e-4)[0] is phi_minus_i
+    with pytest.raises(ValueError, match="read-only"):
+        gamma[0, 0] = 1.0
