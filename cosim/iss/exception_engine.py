@@ -49,7 +49,13 @@ from cosim.iss.system.scb import (
     HFSR_FORCED,
     SystemControl,
 )
-from cosim.iss.unicorn_calls import MEM_READ, MEM_WRITE, address_of, engine_handle
+from cosim.iss.unicorn_calls import (
+    MEM_READ,
+    MEM_WRITE,
+    address_of,
+    engine_handle,
+    native_helper,
+)
 
 BASIC_FRAME_BYTES = 0x20
 EXTENDED_FRAME_BYTES = 0x68  # basic frame + s0-s15, FPSCR and a reserved word
@@ -126,11 +132,8 @@ class NativeFrameConfig(ctypes.Structure):
 
 
 def _native_frames_library() -> ctypes.CDLL | None:
-    for candidate in sorted(Path(__file__).parent.glob("_frames*.so")):
-        try:
-            library = ctypes.CDLL(str(candidate))
-        except OSError:
-            continue
+    library = native_helper(Path(__file__).parent, "_frames")
+    if library is not None:
         word, pointer = ctypes.c_uint32, ctypes.c_void_p
         library.fr_enter.argtypes = (pointer, pointer, word, word, word, word, pointer)
         library.fr_return.argtypes = (pointer, pointer, word, pointer)

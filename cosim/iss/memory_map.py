@@ -34,7 +34,7 @@ from unicorn.arm_const import UC_ARM_REG_CPSR
 from unicorn.unicorn_py3.unicorn import uclib
 
 from cosim.iss.board import Board
-from cosim.iss.unicorn_calls import address_of, engine_handle
+from cosim.iss.unicorn_calls import address_of, engine_handle, native_helper
 
 TLB_PAGE_MASK = ~0x3FF  # QEMU's ARM target page is 1 KiB
 _IT_STATE_BITS = 0x0600FC00  # CPSR IT[7:0], split over bits 26:25 and 15:10
@@ -61,12 +61,7 @@ _NATIVE_STATES: weakref.WeakKeyDictionary[Any, tuple[object, ...]] = weakref.Wea
 
 
 def _native_fill_library() -> ctypes.CDLL | None:
-    for candidate in sorted(Path(__file__).parent.glob("_tlbfill*.so")):
-        try:
-            return ctypes.CDLL(str(candidate))
-        except OSError:
-            continue
-    return None
+    return native_helper(Path(__file__).parent, "_tlbfill")
 
 
 class MemoryMap:

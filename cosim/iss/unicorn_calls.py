@@ -1,4 +1,5 @@
-"""Calls into libunicorn for the hot paths, without the binding's per-call conversions.
+"""Calls into libunicorn for the hot paths, without the binding's per-call conversions,
+and the loading of cosim's own native helpers that call it from C.
 
 The Python binding declares ``argtypes`` on its ``uclib`` functions, so every call
 converts each argument again; its ``mem_read``/``reg_read`` also build new objects per
@@ -10,6 +11,7 @@ as they are: a one-register read costs about 0.6 µs instead of 1.3 µs.
 from __future__ import annotations
 
 import ctypes
+from pathlib import Path
 from typing import Any
 
 from unicorn.unicorn_py3.unicorn import uclib
@@ -46,3 +48,14 @@ REG_WRITE_BATCH = bare(uclib.uc_reg_write_batch)
 # the 64-bit arguments go as ctypes.c_uint64.
 MEM_READ = bare(uclib.uc_mem_read)
 MEM_WRITE = bare(uclib.uc_mem_write)
+
+
+def native_helper(folder: Path, stem: str) -> ctypes.CDLL | None:
+    """The native helper library ``stem`` the package build compiled into ``folder``
+    (``_cycleclock``, ``_tlbfill``, ``_frames``), or None when it was not built."""
+    for candidate in sorted(folder.glob(f"{stem}*.so")):
+        try:
+            return ctypes.CDLL(str(candidate))
+        except OSError:
+            continue
+    return None

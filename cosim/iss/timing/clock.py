@@ -29,6 +29,7 @@ from unicorn import UC_HOOK_BLOCK, Uc
 from unicorn.unicorn_py3.unicorn import uclib
 
 from cosim.iss.timing.cost_model import BlockCost, BlockFlags, CostModel
+from cosim.iss.unicorn_calls import native_helper
 
 CLOCK_ENV_VAR = "COSIM_CLOCK"
 _NO_DEADLINE = (1 << 64) - 1
@@ -194,13 +195,7 @@ def requested_clock_kind(kind: str | None) -> str:
 
 
 def _native_library() -> ctypes.CDLL | None:
-    here = Path(__file__).parent
-    for candidate in sorted(here.glob("_cycleclock*.so")):
-        try:
-            return ctypes.CDLL(str(candidate))
-        except OSError:
-            continue
-    return None
+    return native_helper(Path(__file__).parent, "_cycleclock")
 
 
 class CycleClock:
