@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import abc
 import copy
+import functools
 import math
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
@@ -79,11 +80,13 @@ def _row_source(c_row: np.ndarray, d_row: np.ndarray, offset: float) -> str:
     return "".join(terms)
 
 
+@functools.lru_cache(maxsize=256)
 def compile_generated(source: str, name: str) -> Callable[..., Any]:
     """The function ``name`` defined by generated ``source``, which may use only ``max``.
 
     For straight-line float arithmetic built from AffineEvent expressions: the source holds
-    float literals, operators and local names, nothing from outside.
+    float literals, operators and local names, nothing from outside.  Kept per source, as
+    compiling costs about 0.1 ms and every run of a testbench builds the same plant again.
     """
     namespace: dict[str, Any] = {}
     exec(compile(source, f"<generated {name}>", "exec"), {"__builtins__": {}, "max": max},

@@ -49,7 +49,8 @@ class Recorder:
         self._devices = devices
         self._runner = runner
         self._plant = plant
-        self._plant_channels: list[tuple[int, Channel]] = []
+        # (output index, that channel's bound record method): one sample per sync.
+        self._plant_channels: list[tuple[int, Callable[[int, float], None]]] = []
         self._irq_channels: dict[int, Channel] = {}
         self._all_irqs = False
         self._sampled: list[_Sampled] = []
@@ -88,15 +89,15 @@ class Recorder:
                                                   self._plant.outputs[index].unit))
         if not self._plant_channels:
             self._runner.on_commit.append(self._record_plant)
-        self._plant_channels.append((index, channel))
+        self._plant_channels.append((index, channel.record))
 
     def _record_plant(self, cycle: int) -> None:
         assert self._runner is not None
         if self.paused:
             return
         values = self._runner.output_values()
-        for index, channel in self._plant_channels:
-            channel.record(cycle, values[index])
+        for index, record in self._plant_channels:
+            record(cycle, values[index])
 
     def _add_pin(self, pin_name: str) -> None:
         port_name, _, pin_text = pin_name.rpartition(".")
