@@ -23,6 +23,16 @@ EventSink = Callable[[int, bool], None]  # (cycle, level after the crossing)
 LOOKAHEAD_PRIORITY = -1  # plant events fire before peripheral events at the same cycle
 
 
+_FLOAT64 = np.dtype(float)
+
+
+def _as_state(state: Any) -> np.ndarray:
+    """``state`` as a float array; the solvers' own arrays pass without a numpy call."""
+    if type(state) is np.ndarray and state.dtype is _FLOAT64:
+        return state
+    return np.asarray(state, dtype=float)
+
+
 @dataclass(frozen=True)
 class PlantEventRecord:
     """A located plant event: the cycle the CPU saw it, its exact time and name."""
@@ -95,7 +105,7 @@ class PlantRunner:
         while self.time_s < target_s:
             time_s, state, located = self.solver.advance(
                 self.plant, self.time_s, self.state, self.inputs, target_s, stop_at_event=True)
-            self.time_s, self.state = time_s, np.asarray(state, dtype=float)
+            self.time_s, self.state = time_s, _as_state(state)
             self._output_values = None  # an event sink may read the outputs at the event
             for event in located:
                 self._notify(event.name, event.time_s, cycles)
@@ -154,8 +164,7 @@ class PlantRunner:
             return
         self.inputs = self.inputs.copy()
         self.inputs[index] = value
-        self.state = np.asarray(self.plant.on_inputs(self.time_s, self.state, self.inputs),
-                                dtype=float)
+        self.state = _as_state(self.plant.on_inputs(self.time_s, self.state, self.inputs))
         self._output_values = None
         self.schedule_lookahead(cycles)
 

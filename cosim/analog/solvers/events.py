@@ -10,6 +10,10 @@ at step ends (ZOH: at samples spaced by the plant's fastest mode), so a function
 crosses zero and returns within one step is missed; and a jump of the event function at
 t_a caused only by the new input (direct feedthrough) is not an event, because the
 solver sees only the input held from t_a on.
+
+``compile_affine_scan`` applies the same crossing rule to events that declare an affine
+form, for a solver that samples many states per step (ZOH): one generated function
+evaluates every event at every sample, with the bits ``event_value`` gives.
 """
 
 from __future__ import annotations
