@@ -12,9 +12,17 @@ each a resistance R and inductance L with a back-EMF. With theta the rotor angle
 (the electrical power K w (-i_a sin + i_b cos) equals the mechanical T w, so the
 torque and back-EMF constants are one K). The detent torque T_d sin(4 N theta) has one
 period per full step; its stable points are the one-phase-on positions. J is rotor plus
-load inertia; B is viscous friction; dry friction sticks the rotor at rest unless the
-torque exceeds it (the ``halt`` event puts an exact zero speed, as in
-:mod:`cosim.analog.models.dc_gearmotor`).
+load inertia; B is viscous friction.
+
+Dry friction is exact, as in :mod:`cosim.analog.models.dc_gearmotor`: while the rotor
+turns it opposes the motion with F; at zero speed the rotor sticks unless |T| reaches F.
+The direction of motion is a mode (``direction``: +1, -1, or 0 stuck) rather than the
+sign of the speed inside the right-hand side, so the equations are smooth between events
+and an error-controlled solver never steps across the friction's jump (with the sign
+read from the speed, every one of the rotor's reversals made LSODA shrink its step to
+picoseconds and most of the run's steps were spent there). The mode ends at two located
+events: ``halt`` (the speed reaching zero: the rotor sticks or turns back, by |T|
+against F) and ``release`` (a stuck rotor's |T| reaching F).
 
 The Arduino Stepper sequence energises both phases: row k (0..3) of 1010, 0110, 0101,
 1001 holds the rotor at N theta = 45 + 90 k electrical degrees. The output
@@ -24,8 +32,8 @@ appears as a difference of 4 (one whole electrical cycle) or more.
 
 IN1, IN2 drive phase A through channel A and IN3, IN4 phase B through channel B; the
 enable pins are jumpered high, as on the common L298N modules. Nonlinear: use an
-adaptive solver. LSODA runs it about three times faster than RK45; it is given no
-Jacobian on purpose: with one LSODA switched to its stiff method and ran slower.
+adaptive solver, with :data:`RECOMMENDED_TOLERANCES` (the ones the testbench runs). It is
+given no Jacobian on purpose: with one LSODA switched to its stiff method and ran slower.
 """
 
 from __future__ import annotations
@@ -34,12 +42,22 @@ import math
 
 import numpy as np
 
-from cosim.analog.models.dc_gearmotor import SPEED_EPS_RAD_S
 from cosim.analog.models.l298n_bridge import BridgeChannel
 from cosim.analog.plant import EventSpec, Parameter, Plant, Signal, parameter_table
 
 HALT = "halt"
+RELEASE = "release"
 FULL_STEPS_PER_REV = 200
+
+# Error tolerances an engineer can defend for this motor (the adaptive solver takes them
+# unless told otherwise): relative 1e-7, and absolute floors of 1e-6 rad on the angle
+# (3e-5 of a 1.8 degree step), 1e-5 rad/s on the speed (the rotor turns at up to ~30 rad/s;
+# 1e-5 rad/s for 0.1 s is the angle's floor again) and 1 uA on the phase currents (0.33 A
+# held). The previous defaults, 1e-8 and 1e-10 on every state, asked for 1e-10 A and cost
+# twice the steps. tests/analog/test_stepper_accuracy.py checks the trajectory against a
+# tight solve_ivp of the same equations and events.
+RECOMMENDED_TOLERANCES: dict[str, float | tuple[float, ...]] = {
+    "rtol": 1e-7, "atol": (1e-6, 1e-5, 1e-6, 1e-6)}
 
 
 class StepperMotor(Plant):
@@ -66,7 +84,9 @@ class StepperMotor(Plant):
         Parameter("coulomb_friction_N_m", 0.01, "N*m", "dry friction"),
         Parameter("pole_pairs", 50.0, "1", "rotor teeth N: 4 N full steps a revolution"),
     )
-    _EVENTS = (EventSpec(HALT, direction=-1),)
+    mode_attributes = ("direction",)
+    solver_tolerances = RECOMMENDED_TOLERANCES
+    _EVENTS = (EventSpec(HALT, direction=-1), EventSpec(RELEASE, direction=1))
 
     def __init__(self, **overrides: float) -> None:
         """Overrides by parameter name, in the units declared above."""
@@ -74,6 +94,8 @@ class StepperMotor(Plant):
         self.require_positive("supply_V", "resistance_ohm", "inductance_H",
                               "torque_constant_N_m_A", "inertia_kg_m2", "pole_pairs")
         p = self.param
+        if p("coulomb_friction_N_m") < 0.0:
+            raise ValueError("coulomb_friction_N_m must be >= 0")
         self.bridge = BridgeChannel(p("supply_V"), p("saturation_drop_V"))
         # Plain floats: derivatives runs several times per solver step.
         self._n = p("pole_pairs")
@@ -85,6 +107,12 @@ class StepperMotor(Plant):
         self._viscous = p("viscous_N_m_s")
         self._friction = p("coulomb_friction_N_m")
         self.step_angle_rad = 2.0 * math.pi / (4.0 * self._n)
+        # The phase voltages of the last input vector: the inputs are held for many
+        # derivative calls, so the bridge is evaluated once per change.
+        self._inputs_key: list[float] = []
+        self._phase_V = (0.0, 0.0)
+        # +1 or -1: turning that way (friction -F or +F); 0: stuck by dry friction.
+        self.direction = self._direction_at_rest(0.0)
 
     def initial_state(self) -> np.ndarray:
         """At rest on the position of sequence row 0 (N theta = 45 deg), no current."""
@@ -96,27 +124,47 @@ class StepperMotor(Plant):
         return (self._k * (current_b_A * math.cos(electrical) - current_a_A * math.sin(electrical))
                 - self._detent * math.sin(4.0 * electrical))
 
+    def _direction_at_rest(self, torque_N_m: float) -> int:
+        """The mode of a rotor at zero speed: stuck while |T| < F, else turning with T.
+
+        Without dry friction nothing sticks (and the sign is only a label then)."""
+        if self._friction <= 0.0:
+            return 1 if torque_N_m >= 0.0 else -1
+        if abs(torque_N_m) < self._friction:
+            return 0
+        return 1 if torque_N_m > 0.0 else -1
+
+    def direction_for(self, x: np.ndarray) -> int:
+        """The mode that matches state ``x``: the sign of the speed, or the rest rule."""
+        speed = float(x[1])
+        if speed != 0.0:
+            return 1 if speed > 0.0 else -1
+        return self._direction_at_rest(self.torque_N_m(float(x[0]), float(x[2]), float(x[3])))
+
+    def _phase_voltages(self, u: np.ndarray) -> tuple[float, float]:
+        key = u.tolist()
+        if key != self._inputs_key:
+            in1, in2, in3, in4 = key
+            self._phase_V = (self.bridge.driven_V(in1, in2), self.bridge.driven_V(in3, in4))
+            self._inputs_key = key
+        return self._phase_V
+
     def derivatives(self, t_s: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """[dtheta/dt (rad/s), dw/dt (rad/s^2), di_a/dt, di_b/dt (A/s)]."""
         angle, speed, i_a, i_b = x.tolist()
-        in1, in2, in3, in4 = u.tolist()
+        v_a, v_b = self._phase_voltages(u)
         electrical = self._n * angle
         sin_e, cos_e = math.sin(electrical), math.cos(electrical)
-        v_a = self.bridge.driven_V(in1, in2)
-        v_b = self.bridge.driven_V(in3, in4)
-        di_a = (v_a - self._r * i_a + self._k * speed * sin_e) * self._inv_l
-        di_b = (v_b - self._r * i_b - self._k * speed * cos_e) * self._inv_l
-        torque = (self._k * (i_b * cos_e - i_a * sin_e)
-                  - self._detent * math.sin(4.0 * electrical) - self._viscous * speed)
-        friction = self._friction
-        if speed > 0.0:
-            accel = (torque - friction) * self._inv_j
-        elif speed < 0.0:
-            accel = (torque + friction) * self._inv_j
-        elif abs(torque) <= friction:
-            accel = 0.0          # stuck: dry friction holds the rotor
+        k_speed = self._k * speed
+        di_a = (v_a - self._r * i_a + k_speed * sin_e) * self._inv_l
+        di_b = (v_b - self._r * i_b - k_speed * cos_e) * self._inv_l
+        direction = self.direction
+        if direction == 0:
+            accel = 0.0          # stuck: dry friction holds the rotor (speed is zero)
         else:
-            accel = (torque - math.copysign(friction, torque)) * self._inv_j
+            torque = (self._k * (i_b * cos_e - i_a * sin_e)
+                      - self._detent * math.sin(4.0 * electrical))
+            accel = (torque - self._viscous * speed - direction * self._friction) * self._inv_j
         return np.array([speed, accel, di_a, di_b])
 
     def output(self, t_s: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -126,21 +174,39 @@ class StepperMotor(Plant):
         return np.array([angle, speed, i_a, i_b, steps, self.torque_N_m(angle, i_a, i_b)])
 
     def events(self) -> tuple[EventSpec, ...]:
-        """``halt``: the speed falls to zero (dry friction may stick the rotor)."""
-        return self._EVENTS
+        """``halt``: the speed falls to zero; ``release``: a stuck rotor's |T| reaches F.
+        None without dry friction, where the equations are smooth throughout."""
+        return self._EVENTS if self._friction > 0.0 else ()
 
     def event_value(self, name: str, t_s: float, x: np.ndarray, u: np.ndarray) -> float:
-        """|speed| - 1e-6 rad/s: the speed falling to zero, a hair early (see
-        :data:`cosim.analog.models.dc_gearmotor.SPEED_EPS_RAD_S`)."""
-        if name != HALT:
-            return super().event_value(name, t_s, x, u)
-        return abs(float(x[1])) - SPEED_EPS_RAD_S
+        """``halt``: direction * speed (rad/s), falling to zero; ``release``: |T| - F
+        (N m) while stuck, rising to zero. Each is a constant of the other mode."""
+        direction = self.direction
+        if name == HALT:
+            return direction * float(x[1])
+        if name == RELEASE:
+            if direction != 0:
+                return -self._friction
+            return abs(self.torque_N_m(float(x[0]), float(x[2]), float(x[3]))) - self._friction
+        return super().event_value(name, t_s, x, u)
 
     def on_event(self, name: str, t_s: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """An exact zero speed; derivatives decides whether the rotor sticks."""
-        state = x.copy()
-        state[1] = 0.0
+        """``halt``: an exact zero speed, then stuck or turning back by |T| against F;
+        ``release``: turning with the torque."""
+        state = np.array(x, dtype=float)
+        if name == HALT:
+            state[1] = 0.0
+        self.direction = self.direction_for(state)
+        if name == RELEASE and self.direction == 0:
+            # Located on the far side of |T| = F, so |T| >= F up to rounding: it turns.
+            torque = self.torque_N_m(float(state[0]), float(state[2]), float(state[3]))
+            self.direction = 1 if torque >= 0.0 else -1
         return state
+
+    def on_inputs(self, t_s: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Keeps the mode consistent with the state (also at reset); the state is unchanged."""
+        self.direction = self.direction_for(x)
+        return x
 
 
 MODEL = StepperMotor

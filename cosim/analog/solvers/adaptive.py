@@ -6,12 +6,25 @@ That keeps event semantics identical to the ZOH and RK4 solvers: solve_ivp count
 crossing from g = 0, so restarting exactly on a root it just reported can report the
 same root again; here every located time is on the post-crossing side.  Each step's
 dense output is the interpolant that brentq refines a crossing on, as in solve_ivp.
+
+The scipy solver is restarted only where the trajectory has a reason to change: at an
+input change, at a located event, or when the caller starts from a state, time or plant
+mode other than where the previous call ended.  Between consecutive calls that continue
+one another (a trace sample, a register read, a debugger step with the inputs held) the
+same scipy solver goes on: its ``t_bound`` is moved to the new end and it keeps its step
+size and (LSODA, BDF) its order and history, instead of starting again from a tiny first
+step at order one.  Each call still ends on a step end at exactly its requested instant,
+as before (never on an interpolated state, which error control does not bound where the
+right-hand side has a kink, such as a rate limit).
 """
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
 import numpy as np
-from scipy.integrate import BDF, LSODA, RK45, DenseOutput, OdeSolver, Radau
+from scipy.integrate import BDF, LSODA, RK45, OdeSolver, Radau
 
 from cosim.analog.plant import EventSpec, Plant
 from cosim.analog.solvers.base import AdvanceResult, SolverError, checked_arguments
@@ -22,19 +35,98 @@ _METHODS: dict[str, type[OdeSolver]] = {"RK45": RK45, "LSODA": LSODA, "Radau": R
 _USES_JACOBIAN = frozenset({"LSODA", "Radau", "BDF"})
 _STIFF = frozenset({"LSODA", "Radau", "BDF"})
 
+DEFAULT_RTOL = 1e-8
+DEFAULT_ATOL = 1e-10
+
+# An interval of at most this many units in the last place of its end time is no time at
+# all: the state is returned unchanged.
+_NEGLIGIBLE_ULPS = 8
+
+Tolerance = float | np.ndarray | tuple[float, ...] | list[float]
+
+
+@dataclass
+class _Chain:
+    """One live scipy integration with the input ``u`` held and the plant's ``modes``.
+
+    ``t_s``/``x``/``g`` are the time (s), state and event values at the solver's last
+    step end: where the previous call ended, and where the next step starts.
+    """
+
+    plant: Plant
+    u: np.ndarray
+    modes: object
+    solver: OdeSolver
+    scanner: EventScanner | None
+    t_s: float
+    x: np.ndarray
+    g: list[float]
+
+    def continues(self, plant: Plant, t_s: float, x: np.ndarray, u: np.ndarray) -> bool:
+        """Whether a call from (t_s, x, u) picks up exactly where this chain was left."""
+        return (plant is self.plant and t_s == self.t_s
+                and x.tobytes() == self.x.tobytes() and u.tobytes() == self.u.tobytes()
+                and _same(plant.snapshot(), self.modes))
+
+
+def _same(a: object, b: object) -> bool:
+    """Equality of two plant mode snapshots; anything not comparable counts as changed."""
+    try:
+        return bool(a == b)
+    except (TypeError, ValueError):   # e.g. numpy arrays among the modes
+        return False
+
+
+def _lsoda_work(solver: OdeSolver) -> np.ndarray | None:
+    """LSODA's real work array, whose first entry is its critical time (t_bound), when
+    this scipy keeps LSODA's state per instance; else None.
+
+    scipy's LSODA before its C port kept its state in Fortran COMMON blocks shared by every
+    instance (and refuses to step an instance after another one ran); the port keeps it
+    per instance, in ``state_doubles``.
+    """
+    integrator = getattr(getattr(solver, "_lsoda_solver", None), "_integrator", None)
+    if not hasattr(integrator, "state_doubles"):
+        return None
+    work = getattr(integrator, "rwork", None)
+    return work if isinstance(work, np.ndarray) else None
+
+
+def _extendable(solver: OdeSolver) -> bool:
+    """Whether a finished solver may be sent on to a later t_bound (and stay alive while
+    other solvers run): always for the Python solvers, for LSODA on per-instance state."""
+    return not isinstance(solver, LSODA) or _lsoda_work(solver) is not None
+
+
+def _extend(solver: OdeSolver, t1_s: float) -> None:
+    """Sends a solver that finished at its t_bound on to ``t1_s`` (s).
+
+    The Python solvers read ``t_bound`` at every step; LSODA also holds it as its critical
+    time, which ODEPACK lets a caller change between continuation calls.
+    """
+    solver.t_bound = t1_s
+    solver.status = "running"
+    work = _lsoda_work(solver) if isinstance(solver, LSODA) else None
+    if work is not None:
+        work[0] = t1_s
+
 
 class AdaptiveSolver:
     """Adaptive-step integration with relative/absolute tolerances on the state.
 
     ``method`` is one of RK45, LSODA, Radau, BDF (case-insensitive); when omitted,
     ``stiff=True`` picks Radau and otherwise RK45.  ``atol`` is in state units (a float
-    or one value per state).  ``max_step_s`` bounds the internal step (s).
+    or one value per state).  When ``rtol``/``atol`` are not given, the plant's own
+    ``solver_tolerances`` mapping (keys "rtol", "atol") supplies them if it has one,
+    else 1e-8 and 1e-10.  ``max_step_s`` bounds the internal step (s).
+    ``continue_between_calls=False`` restarts the scipy solver at every call, as a
+    reference for the continuing integration.
     """
 
-    def __init__(self, method: str | None = None, *, rtol: float = 1e-8,
-                 atol: float | np.ndarray = 1e-10, stiff: bool = False,
+    def __init__(self, method: str | None = None, *, rtol: float | None = None,
+                 atol: Tolerance | None = None, stiff: bool = False,
                  max_step_s: float = np.inf, event_time_tolerance_s: float = 1e-15,
-                 max_events: int = 10_000) -> None:
+                 max_events: int = 10_000, continue_between_calls: bool = True) -> None:
         if method is None:
             method = "Radau" if stiff else "RK45"
         canonical = {name.lower(): name for name in _METHODS}.get(method.lower())
@@ -48,6 +140,16 @@ class AdaptiveSolver:
         self.max_step_s = max_step_s
         self.event_time_tolerance_s = event_time_tolerance_s
         self.max_events = max_events
+        self.continue_between_calls = continue_between_calls
+        self._chain: _Chain | None = None
+
+    def tolerances(self, plant: Plant) -> tuple[float, Tolerance]:
+        """(rtol, atol) used for ``plant``: the solver's own, else the plant's, else the
+        defaults."""
+        recommended = getattr(plant, "solver_tolerances", None) or {}
+        rtol = self.rtol if self.rtol is not None else float(recommended.get("rtol", DEFAULT_RTOL))
+        atol = self.atol if self.atol is not None else recommended.get("atol", DEFAULT_ATOL)
+        return rtol, atol
 
     def advance(self, plant: Plant, t0_s: float, x0: np.ndarray, u: np.ndarray, t1_s: float,
                 *, stop_at_event: bool = True) -> AdvanceResult:
@@ -57,12 +159,14 @@ class AdaptiveSolver:
                                    self.max_events)
 
     def _start(self, plant: Plant, t_a_s: float, x_a: np.ndarray, u: np.ndarray,
-               t1_s: float) -> OdeSolver:
+               t1_s: float) -> _Chain:
+        u = u.copy()   # the right-hand side holds this input for the chain's whole life
+
         def rhs(t_s: float, x: np.ndarray) -> np.ndarray:
             return plant.derivatives(t_s, x, u)
 
-        options: dict[str, object] = {"rtol": self.rtol, "atol": self.atol,
-                                      "max_step": self.max_step_s}
+        rtol, atol = self.tolerances(plant)
+        options: dict[str, object] = {"rtol": rtol, "atol": atol, "max_step": self.max_step_s}
         if self.method in _USES_JACOBIAN and plant.jacobian(t_a_s, x_a, u) is not None:
             def jacobian(t_s: float, x: np.ndarray) -> np.ndarray:
                 matrix = plant.jacobian(t_s, x, u)
@@ -70,39 +174,65 @@ class AdaptiveSolver:
                 return matrix
 
             options["jac"] = jacobian
-        return _METHODS[self.method](rhs, t_a_s, x_a, t1_s, **options)
+        solver = _METHODS[self.method](rhs, t_a_s, x_a, t1_s, **options)
+        scanner = EventScanner(plant, u, self.event_time_tolerance_s) if plant.events() else None
+        g = scanner.values(t_a_s, x_a) if scanner is not None else []
+        return _Chain(plant, u, plant.snapshot(), solver, scanner, t_a_s, x_a.copy(), g)
 
     def _segment(self, plant: Plant, t_a_s: float, x_a: np.ndarray, u: np.ndarray,
                  t1_s: float) -> tuple[float, np.ndarray, EventSpec | None]:
-        if t1_s - t_a_s <= 0.0:
+        if t1_s - t_a_s <= _NEGLIGIBLE_ULPS * math.ulp(t1_s):
+            # Too short for LSODA to start on (it rejects t_bound within two roundings of
+            # t), and for any state to change by more than a rounding error.
             return t1_s, x_a, None
-        solver = self._start(plant, t_a_s, x_a, u, t1_s)
-        scanner = EventScanner(plant, u, self.event_time_tolerance_s) if plant.events() else None
-        g_prev = scanner.values(t_a_s, x_a) if scanner is not None else []
+        chain, self._chain = self._chain, None   # put back only if it may go on
+        if chain is not None and chain.continues(plant, t_a_s, x_a, u):
+            _extend(chain.solver, t1_s)
+        else:
+            chain = self._start(plant, t_a_s, x_a, u, t1_s)
+        solver = chain.solver
         while solver.status == "running":
-            t_prev_s = float(solver.t)
             message = solver.step()
             if solver.status == "failed":
                 raise SolverError(f"{self.method} failed on {type(plant).__name__} at "
                                   f"t={solver.t!r} s: {message}")
-            if scanner is None:
-                continue
             # The final step lands on t1_s exactly (t_bound); make it the exact float.
-            t_s = t1_s if solver.status == "finished" else float(solver.t)
-            x = np.array(solver.y, dtype=float)
-            g = scanner.values(t_s, x)
-            if any(crossed(spec.direction, a, b)
-                   for spec, a, b in zip(scanner.specs, g_prev, g, strict=True)):
-                dense = solver.dense_output()
+            t_b_s = t1_s if solver.status == "finished" else float(solver.t)
+            # scipy's solvers put a new array in y at every step, never write into it.
+            hit = self._first_event(chain, t_b_s, solver.y)
+            if hit is not None:
+                return hit
+        if self.continue_between_calls and _extendable(solver):
+            self._chain = chain
+        return t1_s, chain.x.copy(), None
 
-                def state_at(s: float, t_prev_s: float = t_prev_s,
-                             dense: DenseOutput = dense) -> np.ndarray:
-                    return np.asarray(dense(t_prev_s + s), dtype=float)
+    def _first_event(self, chain: _Chain, t_b_s: float, x_b: np.ndarray
+                     ) -> tuple[float, np.ndarray, EventSpec] | None:
+        """The first event in the step (chain.t_s, t_b_s], or None after moving the
+        chain's step end to t_b_s."""
+        scanner = chain.scanner
+        g_b: list[float] = []
+        if scanner is not None:
+            g_b = scanner.values(t_b_s, x_b)
+            for spec, g_a, g in zip(scanner.specs, chain.g, g_b, strict=True):
+                if crossed(spec.direction, g_a, g):
+                    return self._locate(chain, t_b_s, x_b, g_b)
+        chain.t_s, chain.x, chain.g = t_b_s, x_b, g_b
+        return None
 
-                hit = scanner.first_crossing(t_prev_s, g_prev, t_s, x, g, state_at)
-                if hit is not None:
-                    spec, t_event_s, x_event = hit
-                    return t_event_s, x_event, spec
-            g_prev = g
-        return t1_s, np.array(solver.y, dtype=float), None
+    @staticmethod
+    def _locate(chain: _Chain, t_b_s: float, x_b: np.ndarray, g_b: list[float]
+                ) -> tuple[float, np.ndarray, EventSpec] | None:
+        """The earliest crossing in the step, refined on the step's dense output."""
+        assert chain.scanner is not None
+        t_a_s, dense = chain.t_s, chain.solver.dense_output()
 
+        def state_at(s: float) -> np.ndarray:
+            return np.asarray(dense(t_a_s + s), dtype=float)
+
+        hit = chain.scanner.first_crossing(t_a_s, chain.g, t_b_s, x_b, g_b, state_at)
+        if hit is None:
+            chain.t_s, chain.x, chain.g = t_b_s, x_b, g_b
+            return None
+        spec, t_event_s, x_event = hit
+        return t_event_s, x_event, spec
