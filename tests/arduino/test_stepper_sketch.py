@@ -62,3 +62,24 @@ def test_lsoda_agrees_with_rk45_over_the_first_revolution(
         sim.run(until_s=time_s)
         assert sim.runner is not None
         assert sim.runner.output(rotor) == pytest.approx(lsoda_rotor, abs=1e-4)
+
+
+def test_same_run_twice_is_bit_identical(sketch: Callable[[str], Path]) -> None:
+    # The solver keeps one scipy integration across calls that continue one another and
+    # restarts at every pin write and located event: all decided by the run itself, so
+    # two runs give the same rotor, bit for bit.
+    def rotor_samples() -> list[tuple[float, ...]]:
+        plant = StepperMotor()
+        sim = Simulation("cosim-uno", sketch("stepper"), plant, wiring=WIRING,
+                         solver="lsoda")
+        rotor = plant.index_of_output("rotor_steps")
+        samples = []
+        while sim.time_s < 0.6:
+            sim.run(until_s=sim.time_s + 0.005)
+            assert sim.runner is not None
+            samples.append((sim.time_s, sim.runner.output(rotor), *sim.runner.state.tolist()))
+        return samples
+
+    first, second = rotor_samples(), rotor_samples()
+    assert first == second
+    assert first[-1][1] > 40          # about 60 steps at 100 steps/s: it did step
