@@ -107,23 +107,32 @@ def best(samples: list[float]) -> float:
 
 
 def measure(elf: Path, small_n: int, large_n: int, qemu: str, args: argparse.Namespace) -> float:
-    """Print both simulators' MIPS on ``elf`` and return the ratio cosim / QEMU."""
+    """Print both simulators' MIPS on ``elf`` and return the ratio cosim / QEMU.
+
+    The runs interleave, one of each kind per round, so a change in the machine's load
+    falls on all of them alike; each figure takes the best of its rounds.
+    """
+    walls: dict[str, list[float]] = {}
+    instructions = 0
     with tempfile.TemporaryDirectory() as scratch:
         folder = Path(scratch)
         small = patched_copy(elf, ITERATIONS_SYMBOL, small_n, folder)
         large = patched_copy(elf, ITERATIONS_SYMBOL, large_n, folder)
-        cosim_small = [run_cosim(small, args.board, args.clock) for _ in range(args.repeat)]
-        cosim_large = [run_cosim(large, args.board, args.clock) for _ in range(args.repeat)]
-        qemu_small = best([run_qemu(qemu, small) for _ in range(args.repeat)])
-        qemu_large = best([run_qemu(qemu, large) for _ in range(args.repeat)])
-        bare_small = best([run_bare_unicorn(small, args.board) for _ in range(args.repeat)])
-        bare_large = best([run_bare_unicorn(large, args.board) for _ in range(args.repeat)])
-    instructions = cosim_large[0][1] - cosim_small[0][1]
-    cosim_s = best([w for w, _ in cosim_large]) - best([w for w, _ in cosim_small])
-    qemu_s = qemu_large - qemu_small
-    cosim_mips = instructions / cosim_s / 1e6
-    qemu_mips = instructions / qemu_s / 1e6
-    bare_mips = instructions / (bare_large - bare_small) / 1e6
+        for _round in range(args.repeat):
+            small_s, small_count = run_cosim(small, args.board, args.clock)
+            large_s, large_count = run_cosim(large, args.board, args.clock)
+            instructions = large_count - small_count
+            for kind, wall_s in (("cosim small", small_s), ("cosim large", large_s),
+                                 ("qemu small", run_qemu(qemu, small)),
+                                 ("qemu large", run_qemu(qemu, large)),
+                                 ("bare small", run_bare_unicorn(small, args.board)),
+                                 ("bare large", run_bare_unicorn(large, args.board))):
+                walls.setdefault(kind, []).append(wall_s)
+
+    def mips(kind: str) -> float:
+        return instructions / (best(walls[f"{kind} large"]) - best(walls[f"{kind} small"])) / 1e6
+
+    cosim_mips, qemu_mips, bare_mips = mips("cosim"), mips("qemu"), mips("bare")
     ratio = cosim_mips / qemu_mips
     print(f"workload {elf.name}: {large_n - small_n} extra iterations, "
           f"{instructions} extra instructions")
