@@ -19,10 +19,10 @@ turns it opposes the motion with F; at zero speed the rotor sticks unless |T| re
 The direction of motion is a mode (``direction``: +1, -1, or 0 stuck) rather than the
 sign of the speed inside the right-hand side, so the equations are smooth between events
 and an error-controlled solver never steps across the friction's jump (with the sign
-read from the speed, every one of the rotor's reversals made LSODA shrink its step to
-picoseconds and most of the run's steps were spent there). The mode ends at two located
-events: ``halt`` (the speed reaching zero: the rotor sticks or turns back, by |T|
-against F) and ``release`` (a stuck rotor's |T| reaching F).
+read from the speed, LSODA shrank its step to picoseconds at every reversal of the rotor:
+a fifth of the stepper testbench's steps and 30 % of its plant time). The mode ends at
+two located events: ``halt`` (the speed reaching zero: the rotor sticks or turns back,
+by |T| against F) and ``release`` (a stuck rotor's |T| reaching F).
 
 The Arduino Stepper sequence energises both phases: row k (0..3) of 1010, 0110, 0101,
 1001 holds the rotor at N theta = 45 + 90 k electrical degrees. The output
