@@ -53,8 +53,8 @@ FULL_STEPS_PER_REV = 200
 # unless told otherwise): relative 1e-7, and absolute floors of 1e-6 rad on the angle
 # (3e-5 of a 1.8 degree step), 1e-5 rad/s on the speed (the rotor turns at up to ~30 rad/s;
 # 1e-5 rad/s for 0.1 s is the angle's floor again) and 1 uA on the phase currents (0.33 A
-# held). The previous defaults, 1e-8 and 1e-10 on every state, asked for 1e-10 A and cost
-# twice the steps. tests/analog/test_stepper_accuracy.py checks the trajectory against a
+# held). The previous defaults, 1e-8 and 1e-10 on every state, asked for 1e-10 A and took
+# 1.8 times the steps. tests/analog/test_stepper_accuracy.py checks the trajectory against a
 # tight solve_ivp of the same equations and events.
 RECOMMENDED_TOLERANCES: dict[str, float | tuple[float, ...]] = {
     "rtol": 1e-7, "atol": (1e-6, 1e-5, 1e-6, 1e-6)}
