@@ -8,6 +8,7 @@
  */
 #include "Arduino.h"
 #include "Stepper.h"
+#include "core_internal.h"
 
 static const unsigned char FOUR_WIRE[4] = {0x5, 0x6, 0xA, 0x9};  /* bit0 = pin 1 */
 static const unsigned char TWO_WIRE[4] = {0x2, 0x3, 0x1, 0x0};
@@ -39,8 +40,24 @@ uint32_t Stepper::step_cycles(void) const
 
 void Stepper::output(unsigned pattern)
 {
-    for (int i = 0; i < pin_count_; i++)
-        digitalWrite((uint8_t)pins_[i], (pattern >> i) & 1u);
+    /* The coil pins on one GPIO port change in a single BSRR write, so the bridge inputs
+       switch together: pin by pin, a step would pass through brake or coast states for a
+       few cycles (and the simulated plant would restart its integration at each one).
+       A PWM pin, or one on another port, still goes through digitalWrite. */
+    uint32_t port = 0, set_reset = 0;
+    for (int i = 0; i < pin_count_; i++) {
+        unsigned level = (pattern >> i) & 1u;
+        const struct PinInfo *p = arduino_pin((uint8_t)pins_[i]);
+        if (p && !p->pwm_block && (port == 0 || p->gpio_base == port)) {
+            uint32_t bit = 1u << p->gpio_bit;
+            port = p->gpio_base;
+            set_reset |= level ? bit : bit << 16;
+        } else {
+            digitalWrite((uint8_t)pins_[i], level);
+        }
+    }
+    if (port)
+        REG32(port + GPIO_BSRR) = set_reset;
 }
 
 void Stepper::step_motor(int this_step)

@@ -5,6 +5,7 @@
  * Unlike a polling implementation it sleeps between steps, and it keeps the cadence on
  * absolute deadlines in core cycles (the next step is due one step time after the
  * previous one was due, not after the instant it was noticed), so the rate is exact.
+ * The coil pins of one port switch together in one BSRR write (see Stepper::output).
  */
 #ifndef ARDUINO_STEPPER_H
 #define ARDUINO_STEPPER_H
