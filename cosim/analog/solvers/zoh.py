@@ -138,10 +138,19 @@ class ZohSolver:
         if not specs:  # the mode an event switched to may have none
             return t1_s, disc.propagate(x_a, u, h_s), None
         samples = self._sample_count(disc, h_s)
-        states = disc.states_along(x_a, u, h_s, samples)
+        if samples == 1:
+            # The one sample is the end state, which propagate gives with two numpy calls
+            # fewer (the same bits: states_along adds x0 in the same way).
+            x_end = disc.propagate(x_a, u, h_s)
+            states = x_end[None, :]
+            rows = [x_end.tolist()]
+        else:
+            states = disc.states_along(x_a, u, h_s, samples)
+            x_end = states[-1]
+            rows = states.tolist()
         scan = self._affine_scan(plant, specs)
-        if scan is not None and not scan(x_a.tolist(), states.tolist(), u.tolist()):
-            return t1_s, states[-1], None
+        if scan is not None and not scan(x_a.tolist(), rows, u.tolist()):
+            return t1_s, x_end, None
         # A crossing (or events without affine forms): locate it through event_value, which
         # gives the same values the scan saw.
         scanner = EventScanner(plant, u, self.event_time_tolerance_s)
