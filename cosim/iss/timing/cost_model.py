@@ -366,6 +366,13 @@ def _reg_count(ops: str) -> int:
     return 2 * n if ops[brace + 1 : brace + 2] == "d" else n
 
 
+# Block costs by (core timing, address, exact bytes), shared by every CostModel of the
+# process: a sweep or a testbench's variants run the same firmware again and again, and
+# decoding its blocks costs a short run a few percent of its time. BlockCost is frozen.
+_SHARED_COSTS: dict[tuple[CoreTiming, int, bytes], BlockCost] = {}
+_SHARED_COSTS_KEPT = 1 << 16
+
+
 class CostModel:
     """Computes BlockCost for blocks of one core; holds its own capstone instance."""
 
@@ -378,7 +385,13 @@ class CostModel:
 
     def block_cost(self, address: int, code: bytes) -> BlockCost:
         """Cost of the block whose exact bytes are ``code``, loaded at ``address``."""
-        return self._cost(address, code, 0)
+        key = (self.timing, address, code)
+        cost = _SHARED_COSTS.get(key)
+        if cost is None:
+            cost = self._cost(address, code, 0)
+            if len(_SHARED_COSTS) < _SHARED_COSTS_KEPT:
+                _SHARED_COSTS[key] = cost
+        return cost
 
     def instruction_cycles(self, address: int, code: bytes) -> int:
         """Cycles of the first instruction in ``code`` alone (not pipelined with any
