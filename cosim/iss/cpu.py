@@ -232,13 +232,18 @@ class Cpu:
         return self.debug
 
     def request_stop(self) -> None:
-        """Stop a running :meth:`run` soon (thread-safe): it returns INTERRUPTED."""
+        """Stop a running :meth:`run` soon (thread-safe): it returns INTERRUPTED.
+
+        The CPU stops before its next block, never in the middle of one: Unicorn's own
+        emu_stop from another thread can land while a peripheral callback runs, and the
+        access would then replay with its side effects applied twice."""
         self._external_stop = True
-        self.uc.emu_stop()
+        self.clock.request_stop()
 
     def clear_stop_request(self) -> None:
         """Forget a request_stop() that arrived after the run it meant had stopped."""
         self._external_stop = False
+        self.clock.clear_stop_request()
 
     def halt_at(self, cycle: int) -> None:
         """Make :meth:`run` return HALTED when the clock reaches ``cycle``."""
@@ -343,7 +348,7 @@ class Cpu:
     def _take_debug_stop(self) -> StopKind | None:
         stop, self._debug_stop = self._debug_stop, None
         if self._external_stop:
-            self._external_stop = False
+            self.clear_stop_request()
             return StopKind.INTERRUPTED
         return stop
 
@@ -442,7 +447,8 @@ class Cpu:
         clock = self.clock
         clock.set_deadline(target)
         until, self._until = self._until, self._no_until
-        clock.prepare_resume(pc, self._resume_block, until)
+        start_pc, resume_block = pc, self._resume_block
+        clock.prepare_resume(pc, resume_block, until)
         self._resume_block = None
         if until != self._no_until:
             self.uc.ctl_remove_cache(until, until + 2)
@@ -458,6 +464,14 @@ class Cpu:
         reason = clock.take_stop_reason()
         pc = self.pc
         pause = self._pause
+        if reason is StopReason.REQUESTED and pause is None and error is None:
+            # Stopped before a block, as another thread asked. A planned exact stop lies
+            # still ahead (reaching it ends the run), and a resume inside a block that has
+            # not started yet must be costed in that block's context again.
+            clock.settle(pc, True)
+            self._until = until
+            self._resume_block = resume_block if pc == start_pc else None
+            return None
         if pause is None and error is None and reason is not StopReason.NONE:
             return self._on_clock_stop(reason, pc, target)
         if pause is _Pause.FAULT or (error is not None and pause is None):
@@ -496,8 +510,6 @@ class Cpu:
             return exit_code
         elif self._executed_wfi(pc, last_block):
             self.sleeping = True
-        elif self._external_stop:
-            pass  # stopped from another thread, wherever it was
         elif pc == self._no_until:
             raise self._fault_error(FaultInfo(
                 FaultKind.UNMAPPED_FETCH, pc, pc,

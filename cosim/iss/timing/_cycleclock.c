@@ -25,6 +25,7 @@
 #define STOP_DEADLINE 1u
 #define STOP_FLAGS 2u
 #define STOP_MISS_FAILED 3u
+#define STOP_REQUESTED 4u
 
 #define FLAG_COND_BRANCH_END 4u
 
@@ -67,7 +68,10 @@ typedef struct {
     emu_stop_fn emu_stop;
     miss_fn miss;
     uint32_t table_used;
-    uint32_t reserved;
+    /* Set by another thread (a debugger's interrupt): stop before the next block. A stop
+       at a block boundary is safe anywhere, where Unicorn's emu_stop from another thread
+       can land inside an MMIO callback and make the access replay, side effects twice. */
+    volatile uint32_t stop_requested;
     block_profile *profile; /* NULL unless profiling; same capacity as table */
     uint32_t pending_slot;  /* slot of the block charged last: owner of pending_penalty */
     uint32_t reserved2;
@@ -173,6 +177,14 @@ __attribute__((noinline)) static void block_hook_slow(void *uc, uint32_t pc, uin
         }
         s->pending_penalty = 0;
     }
+    if (__builtin_expect(s->stop_requested, 0)) {
+        s->stop_requested = 0;
+        s->cycles = cycles;
+        s->stop_reason = STOP_REQUESTED;
+        s->stop_block_size = size;
+        s->emu_stop(uc);
+        return;
+    }
     block_entry *e = lookup(s, pc, size);
     if (__builtin_expect(!e, 0)) {
         s->cycles = cycles;
@@ -220,7 +232,7 @@ static inline __attribute__((always_inline)) void block_hook(void *uc, uint64_t 
 {
     uint32_t pc = (uint32_t)address;
     block_entry *table = s->table;
-    if (__builtin_expect(table != NULL && s->attention == 0, 1)) {
+    if (__builtin_expect(table != NULL && (s->attention | s->stop_requested) == 0, 1)) {
         uint32_t slot = slot_of(pc, size, s->table_mask);
         block_entry *e = &table[slot];
         if (__builtin_expect(e->address == pc && e->size == size, 1)) {

@@ -42,6 +42,7 @@ class StopReason(enum.IntEnum):
     DEADLINE = 1
     FLAGS = 2
     MISS_FAILED = 3
+    REQUESTED = 4  # another thread asked for a stop (request_stop)
 
 
 class ClockState(ctypes.Structure):
@@ -65,7 +66,7 @@ class ClockState(ctypes.Structure):
         ("emu_stop", ctypes.c_void_p),
         ("miss", ctypes.c_void_p),
         ("table_used", ctypes.c_uint32),
-        ("reserved", ctypes.c_uint32),
+        ("stop_requested", ctypes.c_uint32),
         ("profile", ctypes.c_void_p),
         ("pending_slot", ctypes.c_uint32),
         ("reserved2", ctypes.c_uint32),
@@ -299,6 +300,12 @@ class CycleClock:
                 if self.profiling and self._py_pending_key is not None:
                     self._py_counts[self._py_pending_key][1] += s.pending_penalty
             s.pending_penalty = 0
+        if s.stop_requested:
+            s.stop_requested = 0
+            s.stop_reason = StopReason.REQUESTED
+            s.stop_block_size = size
+            uc.emu_stop()
+            return
         try:
             cost = self.costs.get(address, size)
         except Exception:
@@ -385,6 +392,14 @@ class CycleClock:
         self._stop_flags = value
         self.state.stop_flags = value
         self.state.attention = value | self.state.pass_once
+
+    def request_stop(self) -> None:
+        """Stop before the next block (thread-safe: one word written, read by the hook)."""
+        self.state.stop_requested = 1
+
+    def clear_stop_request(self) -> None:
+        """Forget a request_stop() that has not been served."""
+        self.state.stop_requested = 0
 
     def pass_next_block(self) -> None:
         """Let the next block run whatever the deadline and stop flags say."""
