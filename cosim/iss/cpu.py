@@ -523,7 +523,7 @@ class Cpu:
 
     def _executed_wfi(self, pc: int, block: BlockCost | None) -> bool:
         """Unicorn ends a run after WFI with PC past it: the WFI must be in the block that
-        ran (a stop from another thread at a block's start may follow a WFI too)."""
+        ran (a run that reached its `until` at a block's start may follow a WFI too)."""
         if block is None or not block.address <= pc - 2 < block.address + block.size_bytes:
             return False
         known = self._wfi_at.get(pc - 2)
