@@ -19,13 +19,10 @@ from unicorn import (
     UC_HOOK_INSN_INVALID,
     UC_HOOK_INTR,
     UC_HOOK_MEM_FETCH_UNMAPPED,
-    UC_HOOK_MEM_READ,
     UC_HOOK_MEM_READ_UNMAPPED,
-    UC_HOOK_MEM_WRITE,
     UC_HOOK_MEM_WRITE_PROT,
     UC_HOOK_MEM_WRITE_UNMAPPED,
     UC_MEM_FETCH_UNMAPPED,
-    UC_MEM_WRITE,
     UC_MEM_WRITE_PROT,
     UC_MEM_WRITE_UNMAPPED,
     UC_MODE_THUMB,
@@ -34,7 +31,6 @@ from unicorn import (
 )
 from unicorn import arm_const as arm
 
-from cosim.iss.access_locator import AccessLocator
 from cosim.iss.board import Board
 from cosim.iss.bus import PAGE_BYTES, MmioDevice, PeripheralBus
 from cosim.iss.debug_hooks import DebugHooks, WatchHit
@@ -48,6 +44,7 @@ from cosim.iss.exception_engine import (
 )
 from cosim.iss.faults import CpuFault, FaultInfo, FaultKind
 from cosim.iss.memory_map import MemoryMap
+from cosim.iss.mmio_access import MmioAccesses
 from cosim.iss.register_batch import CoreRegister, RegisterBatch
 from cosim.iss.scheduler import CycleScheduler
 from cosim.iss.semihosting import SEMIHOSTING_BKPT_IMMEDIATE, Semihosting
@@ -133,7 +130,6 @@ class Cpu:
         self.scheduler = CycleScheduler()
         self.bus = PeripheralBus()
         self.scs = SystemControlSpace(board, self.scheduler, self._request_reset)
-        self.attach(self.scs)
         self.clock: CycleClock = clock_for(self.uc, CostModel(self.timing), clock_kind)
         self.engine = ExceptionEngine(
             self.uc, board, self.scs.state, self.scs.control,
@@ -153,20 +149,18 @@ class Cpu:
             self._on_bad_memory,
         )
         self._core_registers = RegisterBatch(self.uc, _REGISTER_IDS)
-        self._locator = AccessLocator(self.uc)
         self._pc = CoreRegister(self.uc, arm.UC_ARM_REG_PC)
+        self.mmio = MmioAccesses(self.uc, self.bus, self.clock, self.scheduler, self.scs,
+                                 self._pc, self._stop_run)
+        self.attach(self.scs)
         self._sp_register = CoreRegister(self.uc, arm.UC_ARM_REG_SP)
         self._reset_registers = RegisterBatch(self.uc, [
             arm.UC_ARM_REG_PRIMASK, arm.UC_ARM_REG_BASEPRI, arm.UC_ARM_REG_FAULTMASK,
             arm.UC_ARM_REG_MSP, arm.UC_ARM_REG_PSP, arm.UC_ARM_REG_LR, arm.UC_ARM_REG_PC])
-        self._alignment_hook: int | None = None
         self._pause: _Pause | None = None
         self._running_exact = False  # the current run has an `until` or a count
         self._wfi_at: dict[int, bool] = {}  # whether a WFI is at an address (code_changed clears)
         self._fault: FaultInfo | None = None
-        self._access: tuple[bool, int] | None = None  # (is_write, address) awaiting replay
-        self._access_cycles = 0
-        self._replay: tuple[bool, int] | None = None
         # emu_start always needs an `until`. Unicorn looks that address up on every call,
         # which costs a TLB fill unless it is mapped: use the last halfword of flash,
         # past any real image.
@@ -210,8 +204,8 @@ class Cpu:
         self._deferred_return = None
         self._until = self._no_until
         self._resume_block = None
-        self._replay = None
-        self._set_alignment_trap(False)
+        self.mmio.cancel_replay()
+        self.mmio.set_alignment_trap(False)
         uc = self.uc
         initial_sp = int.from_bytes(uc.mem_read(0, 4), "little")
         reset_vector = int.from_bytes(uc.mem_read(4, 4), "little")
@@ -222,8 +216,8 @@ class Cpu:
     def attach(self, device: MmioDevice) -> None:
         """Put a memory-mapped device on the bus (before running)."""
         for page in self.bus.attach(device):
-            self.uc.mmio_map(page, PAGE_BYTES, self._on_mmio_read, page,
-                             self._on_mmio_write, page)
+            self.uc.mmio_map(page, PAGE_BYTES, self.mmio.on_read, page,
+                             self.mmio.on_write, page)
 
     def debug_hooks(self) -> DebugHooks:
         """The breakpoint/watchpoint hooks, created on first use (a debugger attached)."""
@@ -282,7 +276,7 @@ class Cpu:
     def set_pc(self, address: int) -> None:
         """Continue at ``address`` (a debugger's jump): planned replays and stops go."""
         self._pc.set(address & ~1)
-        self._replay = None
+        self.mmio.cancel_replay()
         self._resume_block = None
         self._until, self._until_block = self._no_until, None
 
@@ -291,7 +285,7 @@ class Cpu:
         self.uc.ctl_remove_cache(address, address + length)
         self.clock.forget_costs()
         self.engine.forget_vectors()
-        self._locator.forget()
+        self.mmio.forget_code()
         self._wfi_at.clear()
 
     def registers(self) -> dict[str, int]:
@@ -411,7 +405,7 @@ class Cpu:
             # The handler runs now: a replay or an exact stop planned for the interrupted
             # code no longer applies (the access reruns when the code does).
             self.sleeping = False
-            self._replay = None
+            self.mmio.cancel_replay()
             self._resume_block = None
             self._until, self._until_block = self._no_until, None
         if self.sleeping and self._deferred_return is None:
@@ -556,10 +550,7 @@ class Cpu:
     # --- stop handlers --------------------------------------------------------------
 
     def _start_replay(self, pc: int) -> None:
-        assert self._access is not None
-        self._access_cycles = self.clock.cycles
-        self._replay = self._access
-        is_write, address = self._access
+        is_write, address = self.mmio.begin_replay()
         if is_write and self.bus.device_at(address) is self.scs:
             # A system register write can pend an exception that must be taken right
             # after the store: stop there. (Peripheral writes only schedule events, and
@@ -723,108 +714,11 @@ class Cpu:
         self._pause = _Pause.FAULT
         return False
 
-    def _on_mmio_read(self, uc: Uc, offset: int, size: int, page: int) -> int:
-        address = page + offset
-        device = self.bus.device_at(address)
-        if device is None:
-            return self._unmapped_device_access(uc, False, address)
-        if self._replay == (False, address):
-            self._replay = None
-            return device.read(address, size, self._access_cycles)
-        if device.is_timed(address, False):
-            cycle = self._cycle_of_access(address, False, None, stop_after=False)
-            if cycle is None:
-                return self._pause_for_access(uc, False, address)
-            return device.read(address, size, cycle)
-        return device.read(address, size, self.clock.cycles)
-
-    def _on_mmio_write(self, uc: Uc, offset: int, size: int, value: int, page: int) -> None:
-        address = page + offset
-        device = self.bus.device_at(address)
-        if device is None:
-            self._unmapped_device_access(uc, True, address)
-            return
-        if self._replay == (True, address):
-            self._replay = None
-            device.write(address, size, value, self._access_cycles)
-            if device is self.scs:
-                self._set_alignment_trap(self.scs.control.unaligned_trap)
-            else:
-                self._stop_for_new_events()
-            return
-        if device.is_timed(address, True):
-            cycle = self._cycle_of_access(address, True, value, stop_after=device is self.scs)
-            if cycle is None:
-                self._pause_for_access(uc, True, address)
-                return
-            device.write(address, size, value, cycle)
-            self._stop_for_new_events()
-            return
-        device.write(address, size, value, self.clock.cycles)
-
-    def _cycle_of_access(self, address: int, is_write: bool, value: int | None, *,
-                         stop_after: bool) -> int | None:
-        """The exact cycle of a timed access, found without stopping the CPU, or None
-        when only stop-and-replay can time it.
-
-        The registers are current inside the callback, so decoding the block's loads and
-        stores and evaluating their addresses names the accessing instruction, and the
-        block's cost prefix gives its cycle. That saves a stop and a replay per access.
-        When two instructions match, or none does (LDM, LDRD), or the access must stop
-        right after itself (``stop_after``: a system register write may pend an
-        exception), the caller stops and replays instead. Unicorn cannot stop inside an
-        IT block, so there an ambiguous access is timed to the block's start.
-        """
-        block = self.clock.current_block()
-        if block is None:
-            return None
-        in_it_block = bool(block.flags & BlockFlags.IT_BLOCK)
-        if stop_after and not in_it_block:
-            return None
-        start = self.clock.cycles - block.cycles
-        instruction = self._locator.locate(block, address, is_write, value)
-        if instruction is not None:
-            return start + block.cycles_before(instruction)
-        return start if in_it_block else None
-
-    def _stop_for_new_events(self) -> None:
-        # The write may have scheduled an event earlier than the running deadline.
-        upcoming = self.scheduler.next_cycle()
-        if upcoming is not None and upcoming < self.clock.state.deadline_cycles:
-            self.clock.set_deadline(upcoming)
-
-    def _pause_for_access(self, uc: Uc, is_write: bool, address: int) -> int:
-        # Stop-and-replay: stop with no side effect; the access reruns at its exact cycle.
-        self._access = (is_write, address)
-        self._pause = _Pause.MMIO
-        uc.emu_stop()
-        return 0
-
-    def _unmapped_device_access(self, uc: Uc, is_write: bool, address: int) -> int:
-        kind = FaultKind.UNMAPPED_WRITE if is_write else FaultKind.UNMAPPED_READ
-        self._fault = FaultInfo(kind, self._pc.get(), address, "no device register here")
-        self._pause = _Pause.FAULT
-        uc.emu_stop()
-        return 0
-
-    def _set_alignment_trap(self, enabled: bool) -> None:
-        # A memory hook sends every access down Unicorn's slow path: only while trapping.
-        if enabled and self._alignment_hook is None:
-            self._alignment_hook = self.uc.hook_add(UC_HOOK_MEM_READ | UC_HOOK_MEM_WRITE,
-                                                    self._on_access_alignment)
-        elif not enabled and self._alignment_hook is not None:
-            self.uc.hook_del(self._alignment_hook)
-            self._alignment_hook = None
-
-    def _on_access_alignment(self, uc: Uc, access: int, address: int, size: int, _value: int,
-                             _user: object) -> None:
-        if size > 1 and address % size:
-            pc = self._pc.get()
-            kind = "write" if access == UC_MEM_WRITE else "read"
-            self._fault = FaultInfo(FaultKind.UNALIGNED_ACCESS, pc, address,
-                                    f"{size}-byte {kind} with CCR.UNALIGN_TRP set")
-            self._pause = _Pause.FAULT
-            uc.emu_stop()
+    def _stop_run(self, fault: FaultInfo | None) -> None:
+        """End the current run from a callback: to replay an access, or for a fault."""
+        self._fault = fault
+        self._pause = _Pause.MMIO if fault is None else _Pause.FAULT
+        self.uc.emu_stop()
 
 
 def _write_stdout(text: str) -> None:

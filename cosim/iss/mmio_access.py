@@ -1,0 +1,171 @@
+"""The firmware's peripheral accesses, served from Unicorn's MMIO callbacks at the exact
+cycle of the accessing instruction.
+
+Unicorn reports a block's start as the PC inside an MMIO callback. A timed access (one
+whose effect depends on the instant: a DAC write, a conversion start, a counter read) is
+timed inside the callback from the registers where they prove which instruction made it
+(:mod:`cosim.iss.access_locator`). Otherwise the CPU stops with no side effect applied,
+and the access replays at its exact cycle when the CPU resumes (stop-and-replay,
+DESIGN.md). An untimed access takes the clock as it stands.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from unicorn import UC_HOOK_MEM_READ, UC_HOOK_MEM_WRITE, UC_MEM_WRITE
+
+from cosim.iss.access_locator import AccessLocator
+from cosim.iss.bus import PeripheralBus
+from cosim.iss.faults import FaultInfo, FaultKind
+from cosim.iss.register_batch import CoreRegister
+from cosim.iss.scheduler import CycleScheduler
+from cosim.iss.system.scs import SystemControlSpace
+from cosim.iss.timing.clock import CycleClock
+from cosim.iss.timing.cost_model import BlockFlags
+
+Access = tuple[bool, int]  # (is_write, address)
+
+
+class MmioAccesses:
+    """Unicorn's MMIO read and write callbacks for one CPU's peripheral bus.
+
+    ``stop(fault)`` ends the CPU's current run: for a replay of the access (``fault``
+    None; :attr:`pending` says which) or for a fault.
+    """
+
+    def __init__(self, uc: Any, bus: PeripheralBus, clock: CycleClock,
+                 scheduler: CycleScheduler, scs: SystemControlSpace, pc: CoreRegister,
+                 stop: Callable[[FaultInfo | None], None]) -> None:
+        self._uc = uc
+        self._bus = bus
+        self._clock = clock
+        self._scheduler = scheduler
+        self._scs = scs
+        self._pc = pc
+        self._stop = stop
+        self._locator = AccessLocator(uc)
+        self.pending: Access | None = None  # the access the last stop was for
+        self._replay: Access | None = None  # the access to apply when it reruns
+        self._replay_cycles = 0
+        self._alignment_hook: int | None = None
+
+    # --- the CPU's side -------------------------------------------------------------
+
+    def begin_replay(self) -> Access:
+        """The access the run stopped for: applied when it reruns, at this cycle."""
+        assert self.pending is not None
+        self._replay_cycles = self._clock.cycles
+        self._replay = self.pending
+        return self.pending
+
+    def cancel_replay(self) -> None:
+        """The code that was to rerun the access will not (an exception, a jump)."""
+        self._replay = None
+
+    def forget_code(self) -> None:
+        """The code in memory changed: drop the decoded blocks."""
+        self._locator.forget()
+
+    def set_alignment_trap(self, enabled: bool) -> None:
+        """Fault unaligned accesses (CCR.UNALIGN_TRP) or not."""
+        # A memory hook sends every access down Unicorn's slow path: only while trapping.
+        if enabled and self._alignment_hook is None:
+            self._alignment_hook = self._uc.hook_add(UC_HOOK_MEM_READ | UC_HOOK_MEM_WRITE,
+                                                     self._on_access_alignment)
+        elif not enabled and self._alignment_hook is not None:
+            self._uc.hook_del(self._alignment_hook)
+            self._alignment_hook = None
+
+    # --- Unicorn's callbacks ----------------------------------------------------------
+
+    def on_read(self, uc: Any, offset: int, size: int, page: int) -> int:
+        """A load from a peripheral page: the value loaded."""
+        address = page + offset
+        device = self._bus.device_at(address)
+        if device is None:
+            return self._unmapped(False, address)
+        if self._replay == (False, address):
+            self._replay = None
+            return device.read(address, size, self._replay_cycles)
+        if device.is_timed(address, False):
+            cycle = self._cycle_of_access(address, False, None, stop_after=False)
+            if cycle is None:
+                return self._stop_for_replay(False, address)
+            return device.read(address, size, cycle)
+        return device.read(address, size, self._clock.cycles)
+
+    def on_write(self, uc: Any, offset: int, size: int, value: int, page: int) -> None:
+        """A store to a peripheral page."""
+        address = page + offset
+        device = self._bus.device_at(address)
+        if device is None:
+            self._unmapped(True, address)
+            return
+        if self._replay == (True, address):
+            self._replay = None
+            device.write(address, size, value, self._replay_cycles)
+            if device is self._scs:
+                self.set_alignment_trap(self._scs.control.unaligned_trap)
+            else:
+                self._stop_for_new_events()
+            return
+        if device.is_timed(address, True):
+            cycle = self._cycle_of_access(address, True, value, stop_after=device is self._scs)
+            if cycle is None:
+                self._stop_for_replay(True, address)
+                return
+            device.write(address, size, value, cycle)
+            self._stop_for_new_events()
+            return
+        device.write(address, size, value, self._clock.cycles)
+
+    def _cycle_of_access(self, address: int, is_write: bool, value: int | None, *,
+                         stop_after: bool) -> int | None:
+        """The exact cycle of a timed access, found without stopping the CPU, or None
+        when only stop-and-replay can time it.
+
+        The registers are current inside the callback, so decoding the block's loads and
+        stores and evaluating their addresses names the accessing instruction, and the
+        block's cost prefix gives its cycle. That saves a stop and a replay per access.
+        When two instructions match, or none does (LDM, LDRD), or the access must stop
+        right after itself (``stop_after``: a system register write may pend an
+        exception), the caller stops and replays instead. Unicorn cannot stop inside an
+        IT block, so there an ambiguous access is timed to the block's start.
+        """
+        block = self._clock.current_block()
+        if block is None:
+            return None
+        in_it_block = bool(block.flags & BlockFlags.IT_BLOCK)
+        if stop_after and not in_it_block:
+            return None
+        start = self._clock.cycles - block.cycles
+        instruction = self._locator.locate(block, address, is_write, value)
+        if instruction is not None:
+            return start + block.cycles_before(instruction)
+        return start if in_it_block else None
+
+    def _stop_for_new_events(self) -> None:
+        # The write may have scheduled an event earlier than the running deadline.
+        upcoming = self._scheduler.next_cycle()
+        if upcoming is not None and upcoming < self._clock.state.deadline_cycles:
+            self._clock.set_deadline(upcoming)
+
+    def _stop_for_replay(self, is_write: bool, address: int) -> int:
+        # Stop-and-replay: stop with no side effect; the access reruns at its exact cycle.
+        self.pending = (is_write, address)
+        self._stop(None)
+        return 0
+
+    def _unmapped(self, is_write: bool, address: int) -> int:
+        kind = FaultKind.UNMAPPED_WRITE if is_write else FaultKind.UNMAPPED_READ
+        self._stop(FaultInfo(kind, self._pc.get(), address, "no device register here"))
+        return 0
+
+    def _on_access_alignment(self, uc: Any, access: int, address: int, size: int,
+                             _value: int, _user: object) -> None:
+        if size > 1 and address % size:
+            kind = "write" if access == UC_MEM_WRITE else "read"
+            self._stop(FaultInfo(FaultKind.UNALIGNED_ACCESS, self._pc.get(), address,
+                                 f"{size}-byte {kind} with CCR.UNALIGN_TRP set"))
