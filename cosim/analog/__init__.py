@@ -1,6 +1,7 @@
 """Analog plants and the solvers that advance them between firmware events."""
 
 from cosim.analog.plant import (
+    AffineEvent,
     EventSpec,
     LinearForm,
     Parameter,
@@ -24,6 +25,7 @@ from cosim.analog.solvers import (
 __all__ = [
     "SOLVER_NAMES",
     "AdaptiveSolver",
+    "AffineEvent",
     "EventSpec",
     "LinearForm",
     "LocatedEvent",
