@@ -12,7 +12,7 @@ import abc
 import copy
 import functools
 import math
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -234,6 +234,9 @@ class Plant(abc.ABC):
 
     Discrete state (mode flags switched by ``on_event``) lives in instance attributes
     listed in ``mode_attributes`` so that the default ``snapshot``/``restore`` save it.
+
+    ``solver_tolerances`` may recommend an adaptive solver's ``rtol`` and ``atol`` (in
+    state units, one value or one per state); a solver given its own tolerances uses them.
     """
 
     states: tuple[Signal, ...] = ()
@@ -241,6 +244,7 @@ class Plant(abc.ABC):
     outputs: tuple[Signal, ...] = ()
     parameters: dict[str, Parameter]
     mode_attributes: tuple[str, ...] = ()
+    solver_tolerances: Mapping[str, float | tuple[float, ...]] | None = None
 
     def __init__(self, **overrides: float) -> None:
         """Copies the class defaults, replacing those named in ``overrides`` (their units)."""

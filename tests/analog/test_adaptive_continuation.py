@@ -148,7 +148,7 @@ def test_interleaved_solvers_keep_their_own_integration() -> None:
 def test_tolerances_come_from_the_solver_then_the_plant_then_the_defaults() -> None:
     plant = CoupledPendulums()
     assert AdaptiveSolver().tolerances(plant) == (DEFAULT_RTOL, DEFAULT_ATOL)
-    plant.solver_tolerances = {"rtol": 1e-5, "atol": (1e-6, 1e-4, 1e-6, 1e-4)}  # type: ignore[attr-defined]
+    plant.solver_tolerances = {"rtol": 1e-5, "atol": (1e-6, 1e-4, 1e-6, 1e-4)}
     assert AdaptiveSolver().tolerances(plant) == (1e-5, (1e-6, 1e-4, 1e-6, 1e-4))
     assert AdaptiveSolver(rtol=1e-9).tolerances(plant) == (1e-9, (1e-6, 1e-4, 1e-6, 1e-4))
     assert AdaptiveSolver(rtol=1e-9, atol=1e-3).tolerances(plant) == (1e-9, 1e-3)

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 from scipy.integrate import BDF, LSODA, RK45, OdeSolver, Radau
@@ -146,8 +147,10 @@ class AdaptiveSolver:
     def tolerances(self, plant: Plant) -> tuple[float, Tolerance]:
         """(rtol, atol) used for ``plant``: the solver's own, else the plant's, else the
         defaults."""
-        recommended = getattr(plant, "solver_tolerances", None) or {}
-        rtol = self.rtol if self.rtol is not None else float(recommended.get("rtol", DEFAULT_RTOL))
+        recommended = plant.solver_tolerances or {}
+        # rtol is one number by scipy's contract; a tuple there fails in float() as before.
+        rtol = self.rtol if self.rtol is not None else float(
+            cast(float, recommended.get("rtol", DEFAULT_RTOL)))
         atol = self.atol if self.atol is not None else recommended.get("atol", DEFAULT_ATOL)
         return rtol, atol
 
