@@ -17,20 +17,11 @@ from typing import Any
 
 import numpy as np
 
+from cosim.analog.solvers.base import as_float_array
 from cosim.iss.scheduler import CycleScheduler, ScheduledEvent
 
 EventSink = Callable[[int, bool], None]  # (cycle, level after the crossing)
 LOOKAHEAD_PRIORITY = -1  # plant events fire before peripheral events at the same cycle
-
-
-_FLOAT64 = np.dtype(float)
-
-
-def _as_state(state: Any) -> np.ndarray:
-    """``state`` as a float array; the solvers' own arrays pass without a numpy call."""
-    if type(state) is np.ndarray and state.dtype is _FLOAT64:
-        return state
-    return np.asarray(state, dtype=float)
 
 
 @dataclass(frozen=True)
@@ -105,7 +96,7 @@ class PlantRunner:
         while self.time_s < target_s:
             time_s, state, located = self.solver.advance(
                 self.plant, self.time_s, self.state, self.inputs, target_s, stop_at_event=True)
-            self.time_s, self.state = time_s, _as_state(state)
+            self.time_s, self.state = time_s, as_float_array(state)
             self._output_values = None  # an event sink may read the outputs at the event
             for event in located:
                 self._notify(event.name, event.time_s, cycles)
@@ -164,7 +155,7 @@ class PlantRunner:
             return
         self.inputs = self.inputs.copy()
         self.inputs[index] = value
-        self.state = _as_state(self.plant.on_inputs(self.time_s, self.state, self.inputs))
+        self.state = as_float_array(self.plant.on_inputs(self.time_s, self.state, self.inputs))
         self._output_values = None
         self.schedule_lookahead(cycles)
 

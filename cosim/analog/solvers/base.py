@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -44,14 +44,22 @@ class Solver(Protocol):
 _FLOAT64 = np.dtype(float)
 
 
+def as_float_array(values: Any) -> np.ndarray:
+    """``values`` as a float array; a float ndarray is returned as it is.
+
+    The lockstep passes float arrays at every synchronisation, where asarray's argument
+    parsing would cost more than the arithmetic.
+    """
+    if type(values) is np.ndarray and values.dtype is _FLOAT64:
+        return values
+    return np.asarray(values, dtype=float)
+
+
 def checked_arguments(plant: Plant, t0_s: float, x0: np.ndarray, u: np.ndarray,
                       t1_s: float) -> tuple[np.ndarray, np.ndarray]:
     """``x0`` and ``u`` as float vectors of the plant's sizes; rejects t1_s < t0_s (s)."""
-    # The lockstep passes float arrays at every sync: skip asarray's argument parsing then.
-    if type(x0) is not np.ndarray or x0.dtype is not _FLOAT64:
-        x0 = np.asarray(x0, dtype=float)
-    if type(u) is not np.ndarray or u.dtype is not _FLOAT64:
-        u = np.asarray(u, dtype=float)
+    x0 = as_float_array(x0)
+    u = as_float_array(u)
     if x0.shape != (len(plant.states),):
         raise ValueError(f"{type(plant).__name__}: state has shape {x0.shape}, "
                          f"expected ({len(plant.states)},)")
