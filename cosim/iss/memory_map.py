@@ -34,7 +34,7 @@ from unicorn.arm_const import UC_ARM_REG_CPSR
 from unicorn.unicorn_py3.unicorn import uclib
 
 from cosim.iss.board import Board
-from cosim.iss.unicorn_calls import address_of, engine_handle, native_helper
+from cosim.iss.unicorn_calls import add_native_hook, address_of, native_helper
 
 TLB_PAGE_MASK = ~0x3FF  # QEMU's ARM target page is 1 KiB
 _IT_STATE_BITS = 0x0600FC00  # CPSR IT[7:0], split over bits 26:25 and 15:10
@@ -97,13 +97,7 @@ class MemoryMap:
             reg_read=address_of(uclib.uc_reg_read), reg_write=address_of(uclib.uc_reg_write))
         self._native_state = state
         _NATIVE_STATES[self._uc] = (state, self._sram_executable)
-        handle = ctypes.c_size_t()
-        status = uclib.uc_hook_add(engine_handle(self._uc), ctypes.byref(handle),
-                                   UC_HOOK_TLB_FILL, ctypes.cast(library.tf_fill, ctypes.c_void_p),
-                                   ctypes.c_void_p(ctypes.addressof(state)),
-                                   ctypes.c_uint64(1), ctypes.c_uint64(0))
-        if status != 0:
-            raise RuntimeError(f"uc_hook_add for the native TLB fill failed with {status}")
+        add_native_hook(self._uc, UC_HOOK_TLB_FILL, library.tf_fill, state, "TLB fill")
 
     @property
     def fills(self) -> int:

@@ -11,6 +11,7 @@ as they are: a one-register read costs about 0.6 µs instead of 1.3 µs.
 from __future__ import annotations
 
 import ctypes
+import functools
 from pathlib import Path
 from typing import Any
 
@@ -50,9 +51,26 @@ MEM_READ = bare(uclib.uc_mem_read)
 MEM_WRITE = bare(uclib.uc_mem_write)
 
 
+def add_native_hook(uc: Any, hook_type: int, function: Any, user_data: ctypes.Structure,
+                    what: str) -> ctypes.c_size_t:
+    """Register C ``function`` (a native helper's) as a ``hook_type`` hook on every address,
+    passing it a pointer to ``user_data``; the caller keeps ``user_data`` alive. Returns
+    the hook handle; RuntimeError names ``what`` when Unicorn refuses."""
+    handle = ctypes.c_size_t()
+    status = uclib.uc_hook_add(engine_handle(uc), ctypes.byref(handle), hook_type,
+                               ctypes.cast(function, ctypes.c_void_p),
+                               ctypes.c_void_p(ctypes.addressof(user_data)),
+                               ctypes.c_uint64(1), ctypes.c_uint64(0))
+    if status != 0:
+        raise RuntimeError(f"uc_hook_add for the native {what} failed with {status}")
+    return handle
+
+
+@functools.cache
 def native_helper(folder: Path, stem: str) -> ctypes.CDLL | None:
     """The native helper library ``stem`` the package build compiled into ``folder``
-    (``_cycleclock``, ``_tlbfill``, ``_frames``), or None when it was not built."""
+    (``_cycleclock``, ``_tlbfill``, ``_frames``), or None when it was not built. Loaded
+    once per process: every CPU asks for all three."""
     for candidate in sorted(folder.glob(f"{stem}*.so")):
         try:
             return ctypes.CDLL(str(candidate))

@@ -29,7 +29,7 @@ from unicorn import UC_HOOK_BLOCK, Uc
 from unicorn.unicorn_py3.unicorn import uclib
 
 from cosim.iss.timing.cost_model import BlockCost, BlockFlags, CostModel
-from cosim.iss.unicorn_calls import native_helper
+from cosim.iss.unicorn_calls import add_native_hook, address_of, native_helper
 
 CLOCK_ENV_VAR = "COSIM_CLOCK"
 _NO_DEADLINE = (1 << 64) - 1
@@ -238,27 +238,14 @@ class CycleClock:
 
     def _install(self) -> None:
         if self._library is not None:
-            self.state.emu_stop = ctypes.cast(uclib.uc_emu_stop, ctypes.c_void_p).value
+            self.state.emu_stop = address_of(uclib.uc_emu_stop)
             self.state.miss = ctypes.cast(self._miss_callback, ctypes.c_void_p).value
             self._hook_handle = self._add_native_hook(self._library.cc_block_hook)
         else:
             self._hook_handle = self._uc.hook_add(UC_HOOK_BLOCK, self._on_block_python)
 
     def _add_native_hook(self, function: Any) -> ctypes.c_size_t:
-        handle = ctypes.c_size_t()
-        hook = ctypes.cast(function, ctypes.c_void_p)
-        status = uclib.uc_hook_add(
-            self._uc._uch,
-            ctypes.byref(handle),
-            UC_HOOK_BLOCK,
-            hook,
-            ctypes.c_void_p(ctypes.addressof(self.state)),
-            ctypes.c_uint64(1),
-            ctypes.c_uint64(0),
-        )
-        if status != 0:
-            raise RuntimeError(f"uc_hook_add for the native clock failed with {status}")
-        return handle
+        return add_native_hook(self._uc, UC_HOOK_BLOCK, function, self.state, "clock")
 
     def _swap_native_hook(self, function: Any) -> None:
         """Replace the native hook by ``function`` (between runs). The new one goes in
