@@ -473,7 +473,6 @@ class Cpu:
             self._escalate(fault)
             return None
         if pause is _Pause.EXC_RETURN:
-            clock.settle(pc, False)
             self._exception_return(pc | 1)
             return None
         last_block = clock.current_block()
@@ -584,6 +583,8 @@ class Cpu:
         return None
 
     def _exception_return(self, exc_return: int) -> None:
+        # The branch to EXC_RETURN ended its block: settle resolves its penalty.
+        self.clock.settle(exc_return & ~1, False)
         engine = self.engine
         returning = engine.current_exception()
         try:
@@ -672,7 +673,6 @@ class Cpu:
         single step and a run that must end at an exact address take the stop instead."""
         if self.debug is not None or self._running_exact or self.scs.control.sleep_on_exit:
             return False
-        self.clock.settle(exc_return, False)
         self._exception_return(exc_return | 1)
         self._refresh_stop_flags()
         return True
