@@ -31,7 +31,7 @@ from unicorn import UC_ARCH_ARM, UC_HOOK_INTR, UC_MODE_THUMB, Uc
 from unicorn import arm_const as arm
 
 from cosim.iss.board import load_board
-from cosim.iss.cpu import Cpu
+from cosim.iss.cpu import UNICORN_CPU_MODELS, Cpu
 from cosim.iss.elf import ElfImage
 from cosim.iss.memory_map import MemoryMap
 
@@ -56,8 +56,6 @@ def run_cosim(elf: Path, board: str, clock: str | None) -> tuple[float, int]:
     return wall_s, result.instructions
 
 
-_UNICORN_MODELS = {"cortex-m0": arm.UC_CPU_ARM_CORTEX_M0, "cortex-m3": arm.UC_CPU_ARM_CORTEX_M3,
-                   "cortex-m4f": arm.UC_CPU_ARM_CORTEX_M4}
 _SEMIHOSTING_EXITS = (0x18, 0x20)  # SYS_EXIT, SYS_EXIT_EXTENDED
 
 
@@ -67,7 +65,7 @@ def run_bare_unicorn(elf: Path, board_name: str) -> float:
     board = load_board(board_name)
     image = ElfImage.load(elf)
     uc = Uc(UC_ARCH_ARM, UC_MODE_THUMB)
-    uc.ctl_set_cpu_model(_UNICORN_MODELS[board.core])
+    uc.ctl_set_cpu_model(UNICORN_CPU_MODELS[board.core])
     MemoryMap(uc, board)
     for segment in image.segments:
         uc.mem_write(segment.physical_address, segment.data)

@@ -54,7 +54,7 @@ from cosim.iss.system.scs import SystemControlSpace
 from cosim.iss.timing.clock import CycleClock, StopReason, clock_for, requested_clock_kind
 from cosim.iss.timing.cost_model import BlockCost, BlockFlags, CostModel, core_timing
 
-_CPU_MODELS = {
+UNICORN_CPU_MODELS = {  # board core -> Unicorn CPU model (never UC_MODE_MCLASS)
     "cortex-m0": arm.UC_CPU_ARM_CORTEX_M0,
     "cortex-m3": arm.UC_CPU_ARM_CORTEX_M3,
     "cortex-m4f": arm.UC_CPU_ARM_CORTEX_M4,
@@ -121,7 +121,7 @@ class Cpu:
         # Any: Uc() returns the ARM subclass, whose batch register calls the stubs lack.
         self.uc: Any = Uc(UC_ARCH_ARM, UC_MODE_THUMB)
         # Must precede every other call; UC_MODE_MCLASS would silently give an M33.
-        self.uc.ctl_set_cpu_model(_CPU_MODELS[board.core])
+        self.uc.ctl_set_cpu_model(UNICORN_CPU_MODELS[board.core])
         # The Python clock runs every helper in Python: the reference implementations.
         native = requested_clock_kind(clock_kind) != "python"
         self.memory = MemoryMap(self.uc, board, native=None if native else False)
