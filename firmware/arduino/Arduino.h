@@ -6,9 +6,9 @@
  * What differs from an AVR Uno, on purpose:
  *   - millis() and micros() are read from a microsecond counter (TIM0), exact to the
  *     cycle and without the AVR's 1.024 ms tick and its corrections.
- *   - delay() sleeps (WFI) and wakes on a one-shot alarm (TIM1) whose last leg has cycle
- *     resolution: delay(ms) lasts ms * 16000 cycles plus a constant. The core wakes
- *     only ~15 times a second besides, so an idle sketch costs the simulator little.
+ *   - delay() sleeps (WFI) and wakes on a compare alarm of a cycle counter (TIM1):
+ *     delay(ms) lasts ms * 16000 cycles plus a constant. The core wakes only ~15 times a
+ *     second besides, so an idle sketch costs the simulator little.
  *   - PWM pins (3, 5, 6, 9, 10, 11) drive the plant through their PWM channel for
  *     digitalWrite() as well as analogWrite(): wire PWM1.ch1, not GPIOA.9, for D9.
  *   - attachInterrupt() takes edges only (RISING, FALLING, CHANGE); LOW is not a level
@@ -113,10 +113,11 @@ void loop(void);
 void arduino_init(void);
 /* Sleep (WFI) until micros() reaches deadline_us (wrap-safe); returns at once if past. */
 void arduino_sleep_until_us(unsigned long deadline_us);
-/* The core cycle counter (DWT CYCCNT, wraps every 2^32 cycles), and sleeping until it
-   reaches a value (wrap-safe within 2^31 cycles): exact to the cycle. */
+/* Core cycles since the core started (TIM1, wraps every 2^32 cycles), and sleeping until
+   they reach a value (wrap-safe within 2^31 cycles), exact to the cycle: false, at once,
+   when the deadline has passed already. */
 uint32_t arduino_cycles(void);
-void arduino_sleep_until_cycle(uint32_t deadline);
+bool arduino_sleep_until_cycle(uint32_t deadline);
 
 #ifdef __cplusplus
 }

@@ -79,12 +79,10 @@ void Stepper::step(int steps_to_move)
     int left = steps_to_move > 0 ? steps_to_move : -steps_to_move;
     while (left > 0) {
         uint32_t due = last_step_cycle_ + step_cycles();
-        if ((int32_t)(due - arduino_cycles()) > 0) {
-            arduino_sleep_until_cycle(due);
+        if (arduino_sleep_until_cycle(due))
             last_step_cycle_ = due;
-        } else {
+        else
             last_step_cycle_ = arduino_cycles();   /* late (a slow caller): step now */
-        }
         step_number_ += direction;
         if (step_number_ == number_of_steps_)
             step_number_ = 0;

@@ -34,13 +34,10 @@ def test_delay_lasts_its_milliseconds_in_exact_cycles(sketch: Callable[[str], Pa
     sim = _timing_run(sketch)
     measured = _words(sim, "delay_cycles", len(DELAYS_MS))
     excess = [m - ms * CYCLES_PER_MS for m, ms in zip(measured, DELAYS_MS, strict=True)]
-    # Every delay wakes on a cycle-resolution alarm: the same few cycles late each time,
-    # one constant for the delays that fit one fine alarm (up to 4 ms) and one for those
-    # that first sleep on a coarse one.
-    short = {e for e, ms in zip(excess, DELAYS_MS, strict=True) if ms <= 4}
-    long = {e for e, ms in zip(excess, DELAYS_MS, strict=True) if ms > 4}
-    assert len(short) == 1 and len(long) == 1, excess
-    assert all(0 < e < 200 for e in excess), excess
+    # Every delay wakes on one compare alarm at its deadline cycle: the same few cycles
+    # late each time, whatever its length.
+    assert len(set(excess)) == 1, excess
+    assert 0 < excess[0] < 200, excess
 
 
 def test_millis_and_micros_follow_simulated_time(sketch: Callable[[str], Path]) -> None:

@@ -8,7 +8,7 @@ simulator's by construction.
 from __future__ import annotations
 
 from cosim.iss.board import Board
-from cosim.iss.peripherals import adc, encoder, gpio, pwm, servo_demod, uart
+from cosim.iss.peripherals import adc, encoder, gpio, pwm, servo_demod, timer, uart
 from cosim.iss.peripherals.factory import build_peripherals
 from cosim.iss.scheduler import CycleScheduler
 
@@ -22,7 +22,7 @@ BITS = {
     "gpio": [("MODE_INPUT", gpio.MODE_INPUT), ("MODE_OUTPUT", gpio.MODE_OUTPUT),
              ("MODE_ALTERNATE", gpio.MODE_ALTERNATE)],
     "pwm": pwm.HEADER_BITS,
-    "timer": [("CR_EN", 1), ("SR_UIF", 1), ("DIER_UIE", 1)],
+    "timer": timer.HEADER_BITS,
     "uart": [("CR_TE", uart.CR_TE), ("CR_RE", uart.CR_RE), ("CR_TXEIE", uart.CR_TXEIE),
              ("CR_TCIE", uart.CR_TCIE), ("CR_RXNEIE", uart.CR_RXNEIE),
              ("SR_TXE", uart.SR_TXE), ("SR_TC", uart.SR_TC), ("SR_RXNE", uart.SR_RXNE),

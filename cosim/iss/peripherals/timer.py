@@ -1,10 +1,20 @@
-"""A basic up-counting timer with a prescaler, an auto-reload value and an update IRQ.
+"""An up-counting timer with a prescaler, an auto-reload value, an update IRQ and one
+compare channel.
 
 The counter is an anchor, not a loop: its value follows from the cycle count, and each
-overflow is one scheduled event. Period = (PSC + 1) * (ARR + 1) CPU cycles.
+overflow is one scheduled event. Period = (PSC + 1) * (ARR + 1) CPU cycles. The counter
+is 32 bits wide (ARR, CNT and CCR1 take 32-bit values; ARR resets to 0xFFFF, so firmware
+that never writes more than 16 bits sees a 16-bit timer); the prescaler is 16 bits.
+
+Compare channel 1: CC1IF sets, and with CC1IE the IRQ pends, at the cycle the counter
+changes to CCR1 (a CCR1 above ARR never matches; a CCR1 equal to the count at the write
+matches one period later). The match is one scheduled event, scheduled only while
+DIER.CC1IE is set: a timer whose compare is unused costs no event (with CC1IE clear,
+CC1IF does not set). Armed with CCR1 = the cycle of a deadline on a free-running counter
+at PSC 0, the channel is a one-write alarm with cycle resolution.
 
 Registers: 0x00 CR EN(0); 0x04 PSC; 0x08 ARR; 0x0C CNT (timed read/write);
-0x10 SR UIF(0, write 1 to clear); 0x14 DIER UIE(0).
+0x10 SR UIF(0) CC1IF(1), write 1 to clear; 0x14 DIER UIE(0) CC1IE(1); 0x18 CCR1 (timed).
 """
 
 from __future__ import annotations
@@ -13,7 +23,13 @@ from cosim.iss.peripherals.device import IrqLine, RegisterDevice
 from cosim.iss.scheduler import CycleScheduler, ScheduledEvent
 from cosim.iss.system.registers import Access, Register, RegisterBank
 
-_COUNTING_REGISTERS = (0x00, 0x04, 0x08, 0x0C)  # CR, PSC, ARR, CNT
+CR, PSC, ARR, CNT, SR, DIER, CCR1 = 0x00, 0x04, 0x08, 0x0C, 0x10, 0x14, 0x18
+SR_UIF, SR_CC1IF = 0x1, 0x2
+DIER_UIE, DIER_CC1IE = 0x1, 0x2
+HEADER_BITS = [("CR_EN", 1), ("SR_UIF", SR_UIF), ("SR_CC1IF", SR_CC1IF),
+               ("DIER_UIE", DIER_UIE), ("DIER_CC1IE", DIER_CC1IE)]
+_COUNTING_REGISTERS = (CR, PSC, ARR, CNT)
+_COUNTER_MASK = 0xFFFFFFFF
 
 
 class BasicTimer(RegisterDevice):
@@ -26,66 +42,79 @@ class BasicTimer(RegisterDevice):
         self._anchor_cycle = 0
         self._anchor_count = 0
         self._overflow: ScheduledEvent | None = None
+        self._match: ScheduledEvent | None = None
         self.updates: list[int] = []  # cycles of update events
+        self.matches: list[int] = []  # cycles of compare matches
         super().__init__(name, base)
 
     def _build_bank(self) -> RegisterBank:
         return RegisterBank(self.name, self.base, [
-            Register("CR", 0x00, writable_mask=0x1, timed=True, description="EN"),
-            Register("PSC", 0x04, writable_mask=0xFFFF, timed=True,
+            Register("CR", CR, writable_mask=0x1, timed=True, description="EN"),
+            Register("PSC", PSC, writable_mask=0xFFFF, timed=True,
                      description="prescaler: counts every PSC+1 cycles"),
-            Register("ARR", 0x08, writable_mask=0xFFFF, reset=0xFFFF, timed=True,
+            Register("ARR", ARR, writable_mask=_COUNTER_MASK, reset=0xFFFF, timed=True,
                      description="auto-reload"),
-            Register("CNT", 0x0C, writable_mask=0xFFFF, on_read=self.count_at, timed=True,
-                     description="counter"),
-            Register("SR", 0x10, Access.W1C, description="UIF: update (overflow) flag"),
-            Register("DIER", 0x14, writable_mask=0x1, description="UIE: update interrupt"),
+            Register("CNT", CNT, writable_mask=_COUNTER_MASK, on_read=self.count_at,
+                     timed=True, description="counter"),
+            Register("SR", SR, Access.W1C, writable_mask=SR_UIF | SR_CC1IF,
+                     description="UIF: update (overflow) flag, CC1IF: compare 1 flag"),
+            # Timed: enabling the compare decides whether a match at this instant is past.
+            Register("DIER", DIER, writable_mask=DIER_UIE | DIER_CC1IE, timed=True,
+                     description="UIE: update interrupt, CC1IE: compare 1 interrupt"),
+            Register("CCR1", CCR1, writable_mask=_COUNTER_MASK, timed=True,
+                     description="compare 1: CC1IF when the counter changes to it"),
         ])
 
     def reset(self) -> None:
         """Stopped at 0."""
         super().reset()
-        if self._overflow is not None:
-            self._overflow.cancel()
-        self._overflow = None
+        for event in (self._overflow, self._match):
+            if event is not None:
+                event.cancel()
+        self._overflow = self._match = None
         self._anchor_cycle = self._anchor_count = 0
         self.updates.clear()
+        self.matches.clear()
 
     @property
     def enabled(self) -> bool:
         """CR.EN."""
-        return bool(self.bank.values[0x00] & 1)
+        return bool(self.bank.values[CR] & 1)
 
     @property
     def period_cycles(self) -> int:
         """CPU cycles between update events."""
-        return (self.bank.values[0x04] + 1) * (self.bank.values[0x08] + 1)
+        return (self.bank.values[PSC] + 1) * (self.bank.values[ARR] + 1)
 
     def count_at(self, now_cycles: int) -> int:
         """CNT at ``now_cycles``."""
         if not self.enabled:
             return self._anchor_count
-        ticks = (now_cycles - self._anchor_cycle) // (self.bank.values[0x04] + 1)
-        return (self._anchor_count + ticks) % (self.bank.values[0x08] + 1)
+        ticks = (now_cycles - self._anchor_cycle) // (self.bank.values[PSC] + 1)
+        return (self._anchor_count + ticks) % (self.bank.values[ARR] + 1)
 
     def write(self, address: int, size_bytes: int, value: int, now_cycles: int) -> None:
         """A software write. CR, PSC, ARR and CNT re-anchor the counter at the count it
-        had, keeping the prescaler's phase; SR and DIER leave the counting alone."""
+        had, keeping the prescaler's phase; SR leaves the counting alone; DIER and CCR1
+        re-plan the compare match."""
         offset = address - self.base
         if offset not in _COUNTING_REGISTERS:
             super().write(address, size_bytes, value, now_cycles)
+            if offset in (DIER, CCR1):
+                self._schedule_match(now_cycles)
             return
         was_enabled = self.enabled
         count = self.count_at(now_cycles)
         # The current count began at the last prescaler tick, not at the write.
         tick_start = now_cycles - (now_cycles - self._anchor_cycle) % \
-            (self.bank.values[0x04] + 1) if was_enabled else now_cycles
+            (self.bank.values[PSC] + 1) if was_enabled else now_cycles
         super().write(address, size_bytes, value, now_cycles)
-        if offset == 0x0C:
-            count, tick_start = self.bank.values[0x0C], now_cycles
+        if offset == CNT:
+            count, tick_start = self.bank.values[CNT], now_cycles
         self._anchor_count = count
         self._anchor_cycle = tick_start
         self._schedule()
+        self._schedule_match(now_cycles)
 
     def _schedule(self) -> None:
         if self._overflow is not None:
@@ -93,18 +122,50 @@ class BasicTimer(RegisterDevice):
             self._overflow = None
         if not self.enabled:
             return
-        prescale = self.bank.values[0x04] + 1
-        remaining_counts = self.bank.values[0x08] + 1 - self._anchor_count
+        prescale = self.bank.values[PSC] + 1
+        remaining_counts = self.bank.values[ARR] + 1 - self._anchor_count
         self._overflow = self._scheduler.schedule(
             self._anchor_cycle + remaining_counts * prescale, self._on_overflow,
             name=f"{self.name} update")
 
     def _on_overflow(self, cycle: int) -> None:
         self.updates.append(cycle)
-        self.bank.values[0x10] |= 1
-        if self.bank.values[0x14] & 1 and self._irq is not None:
+        self.bank.values[SR] |= SR_UIF
+        if self.bank.values[DIER] & DIER_UIE and self._irq is not None:
             self._irq.pend()
         self._anchor_cycle = cycle
         self._anchor_count = 0
         self._overflow = None
         self._schedule()
+
+    def next_match_cycle(self, now_cycles: int) -> int | None:
+        """The first cycle after ``now_cycles`` at which the counter changes to CCR1, or
+        None (stopped, or CCR1 above ARR)."""
+        values = self.bank.values
+        target, top = values[CCR1], values[ARR]
+        if not self.enabled or target > top:
+            return None
+        prescale = values[PSC] + 1
+        count = self.count_at(now_cycles)
+        tick_start = now_cycles - (now_cycles - self._anchor_cycle) % prescale
+        counts = (target - count) % (top + 1) or top + 1
+        return tick_start + counts * prescale
+
+    def _schedule_match(self, now_cycles: int) -> None:
+        if self._match is not None:
+            self._match.cancel()
+            self._match = None
+        if not self.bank.values[DIER] & DIER_CC1IE:
+            return
+        cycle = self.next_match_cycle(now_cycles)
+        if cycle is not None:
+            self._match = self._scheduler.schedule(cycle, self._on_match,
+                                                   name=f"{self.name} compare")
+
+    def _on_match(self, cycle: int) -> None:
+        self.matches.append(cycle)
+        self.bank.values[SR] |= SR_CC1IF
+        if self._irq is not None:
+            self._irq.pend()
+        self._match = None
+        self._schedule_match(cycle)

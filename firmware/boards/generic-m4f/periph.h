@@ -12,11 +12,14 @@
 #define TIM0_PSC (*(volatile uint32_t *)(TIM0_BASE + 0x04u))  /* prescaler: counts every PSC+1 cycles */
 #define TIM0_ARR (*(volatile uint32_t *)(TIM0_BASE + 0x08u))  /* auto-reload */
 #define TIM0_CNT (*(volatile uint32_t *)(TIM0_BASE + 0x0Cu))  /* counter */
-#define TIM0_SR (*(volatile uint32_t *)(TIM0_BASE + 0x10u))  /* UIF: update (overflow) flag */
-#define TIM0_DIER (*(volatile uint32_t *)(TIM0_BASE + 0x14u))  /* UIE: update interrupt */
+#define TIM0_SR (*(volatile uint32_t *)(TIM0_BASE + 0x10u))  /* UIF: update (overflow) flag, CC1IF: compare 1 flag */
+#define TIM0_DIER (*(volatile uint32_t *)(TIM0_BASE + 0x14u))  /* UIE: update interrupt, CC1IE: compare 1 interrupt */
+#define TIM0_CCR1 (*(volatile uint32_t *)(TIM0_BASE + 0x18u))  /* compare 1: CC1IF when the counter changes to it */
 #define TIM0_CR_EN 0x1u
 #define TIM0_SR_UIF 0x1u
+#define TIM0_SR_CC1IF 0x2u
 #define TIM0_DIER_UIE 0x1u
+#define TIM0_DIER_CC1IE 0x2u
 
 /* TIM1: timer */
 #define TIM1_BASE 0x40000400u
@@ -25,11 +28,14 @@
 #define TIM1_PSC (*(volatile uint32_t *)(TIM1_BASE + 0x04u))  /* prescaler: counts every PSC+1 cycles */
 #define TIM1_ARR (*(volatile uint32_t *)(TIM1_BASE + 0x08u))  /* auto-reload */
 #define TIM1_CNT (*(volatile uint32_t *)(TIM1_BASE + 0x0Cu))  /* counter */
-#define TIM1_SR (*(volatile uint32_t *)(TIM1_BASE + 0x10u))  /* UIF: update (overflow) flag */
-#define TIM1_DIER (*(volatile uint32_t *)(TIM1_BASE + 0x14u))  /* UIE: update interrupt */
+#define TIM1_SR (*(volatile uint32_t *)(TIM1_BASE + 0x10u))  /* UIF: update (overflow) flag, CC1IF: compare 1 flag */
+#define TIM1_DIER (*(volatile uint32_t *)(TIM1_BASE + 0x14u))  /* UIE: update interrupt, CC1IE: compare 1 interrupt */
+#define TIM1_CCR1 (*(volatile uint32_t *)(TIM1_BASE + 0x18u))  /* compare 1: CC1IF when the counter changes to it */
 #define TIM1_CR_EN 0x1u
 #define TIM1_SR_UIF 0x1u
+#define TIM1_SR_CC1IF 0x2u
 #define TIM1_DIER_UIE 0x1u
+#define TIM1_DIER_CC1IE 0x2u
 
 /* ADC0: adc */
 #define ADC0_BASE 0x40001000u

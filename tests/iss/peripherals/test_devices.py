@@ -85,6 +85,42 @@ def test_changing_the_reload_keeps_the_prescaler_phase() -> None:
     assert cycle == 500  # 50 counts of 10 cycles from 0, as if ARR had always been 49
 
 
+def test_compare_match_is_a_one_write_alarm_with_cycle_resolution() -> None:
+    # A free-running 32-bit cycle counter (PSC 0) started at cycle 100: CCR1 = a count
+    # pends the IRQ at the cycle the counter changes to it, once per write.
+    scheduler = CycleScheduler()
+    pended: list[int] = []
+    timer = BasicTimer("TIM1", BASE, scheduler=scheduler, irq=IrqLine(1, pended.append))
+    timer.write(BASE + 0x08, 4, 0xFFFFFFFF, 0)      # ARR: all 32 bits
+    timer.write(BASE + 0x14, 4, 0x2, 0)             # CC1IE
+    timer.write(BASE + 0x00, 4, 1, 100)             # EN: count 0 at cycle 100
+    assert scheduler.next_cycle() == 100 + 2**32    # the wrap (no CCR1 match before it)
+    timer.write(BASE + 0x18, 4, 5_000_000, 1234)    # CCR1, written at cycle 1234
+    assert scheduler.next_cycle() == 5_000_100
+    scheduler.fire_due(5_000_100)
+    assert pended == [17] and timer.matches == [5_000_100]
+    assert timer.read(BASE + 0x10, 4, 5_000_100) == 0x2          # CC1IF
+    timer.write(BASE + 0x10, 4, 0x2, 5_000_200)                  # W1C
+    assert timer.read(BASE + 0x10, 4, 5_000_200) == 0
+    # The next match of the same CCR1 is a whole 2^32-cycle period later.
+    assert scheduler.next_cycle() == 100 + 2**32
+    assert timer.read(BASE + 0x0C, 4, 5_000_100 + 2**31) == 5_000_000 + 2**31
+
+
+def test_compare_is_off_without_its_interrupt_enable_and_above_the_reload() -> None:
+    scheduler = CycleScheduler()
+    timer = BasicTimer("TIM0", BASE, scheduler=scheduler, irq=None)
+    timer.write(BASE + 0x08, 4, 999, 0)
+    timer.write(BASE + 0x18, 4, 10, 0)
+    timer.write(BASE + 0x00, 4, 1, 0)
+    assert scheduler.next_cycle() == 1000                    # the update only
+    timer.write(BASE + 0x14, 4, 0x2, 20)                     # CC1IE at count 20
+    assert timer.next_match_cycle(20) == 1010                # 10 again after the wrap
+    timer.write(BASE + 0x18, 4, 1000, 30)                    # above ARR: never
+    assert timer.next_match_cycle(30) is None
+    assert scheduler.next_cycle() == 1000
+
+
 def test_adc_samples_at_start_and_completes_after_conversion_time() -> None:
     scheduler = CycleScheduler()
     pended: list[int] = []
