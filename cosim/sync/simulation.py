@@ -199,14 +199,26 @@ class Simulation:
         """Simulated seconds since reset."""
         return self.cpu.cycles / self.board.clock_hz
 
-    def run(self, until_s: float | None = None, *, until_cycles: int | None = None) -> RunResult:
-        """Run until the firmware exits, or until the given simulated time."""
+    def run(self, until_s: float | None = None, *, until_cycles: int | None = None,
+            sync_plant: bool = True) -> RunResult:
+        """Run until the firmware exits, or until the given simulated time.
+
+        The plant is then synchronised to the CPU's cycle (which the trace records).
+        ``sync_plant=False`` leaves it at its last synchronisation: a run continued in
+        pieces then synchronises, and so records and rounds, exactly where an unbroken
+        run would (see :meth:`sync_plant`).
+        """
         if until_s is not None:
             until_cycles = round(until_s * self.board.clock_hz)
         result = self.cpu.run(until_cycles=until_cycles)
+        if sync_plant:
+            self.sync_plant()
+        return result
+
+    def sync_plant(self) -> None:
+        """Advance the plant to the CPU's cycle (a synchronisation; nothing if it is there)."""
         if self.runner is not None:
             self.runner.advance_to(self.cpu.cycles)
-        return result
 
     def run_until(self, predicate: Callable[[Simulation], bool], *, every_s: float,
                   limit_s: float) -> bool:

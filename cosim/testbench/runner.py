@@ -97,18 +97,23 @@ def trace_names(bench: Testbench) -> list[str]:
 def run_in_slices(progress: ProgressCallback | None, variant: str) -> RunDriver:
     """A driver that runs to the end in slices, reporting the fraction done.
 
-    The slices are the same with or without a progress callback: each slice's end is a
-    synchronisation, which the trace records, so metrics must not depend on whether
-    anybody watches.
+    A slice's end is no synchronisation: the plant synchronises only at the end of the
+    run, so the trace and every metric are those of one unbroken ``sim.run`` (a slice
+    end recording a sample, and splitting the plant's integration there, would make them
+    depend on the slicing). The slices are the same with or without a progress callback
+    all the same.
     """
 
     def drive(sim: Simulation, end_cycles: int) -> RunResult:
         step = max(1, end_cycles // _PROGRESS_SLICES)
         while True:
-            result = sim.run(until_cycles=min(end_cycles, sim.cycles + step))
+            result = sim.run(until_cycles=min(end_cycles, sim.cycles + step), sync_plant=False)
+            done = result.stop is not StopKind.CYCLE_LIMIT or sim.cycles >= end_cycles
+            if done:
+                sim.sync_plant()
             if progress:
                 progress(variant, min(1.0, sim.cycles / end_cycles))
-            if result.stop is not StopKind.CYCLE_LIMIT or sim.cycles >= end_cycles:
+            if done:
                 return result
 
     return drive

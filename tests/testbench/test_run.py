@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from cosim.testbench import load_testbench, run_testbench, run_variant
+from cosim.testbench.runner import run_in_slices
 
 ROOT = Path(__file__).resolve().parents[2]
 BENCH = ROOT / "testbenches" / "control_loop_rlc.toml"
@@ -58,6 +59,22 @@ def test_two_runs_record_identical_traces(short_run, tmp_path: Path) -> None:  #
     deterministic = {k: v for k, v in again.metrics.items()
                      if k not in ("wall_time", "real_time_factor")}
     assert deterministic == {k: short_run.metrics[k] for k in deterministic}
+
+
+def test_slices_and_progress_change_nothing(short_run, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """A slice's end is no synchronisation: the sliced run (as `cosim run` drives it, with
+    or without a progress callback) records the trace of one unbroken run, bit for bit."""
+    bench = load_testbench(BENCH, [("testbench.duration", "20 ms")])
+    unbroken = run_variant(bench, driver=lambda sim, end: sim.run(until_cycles=end))
+    seen: list[float] = []
+    watched = run_variant(bench, driver=run_in_slices(lambda _v, done: seen.append(done),
+                                                      "default"))
+    assert len(seen) == 200 and seen[-1] == 1.0
+    expected = unbroken.trace.write_npz(tmp_path / "unbroken.npz").read_bytes()
+    for run in (short_run, watched):
+        assert run.trace.write_npz(tmp_path / "sliced.npz").read_bytes() == expected
+        assert run.simulation.runner.syncs == unbroken.simulation.runner.syncs
+    assert np.array_equal(short_run.simulation.runner.state, unbroken.simulation.runner.state)
 
 
 def test_globals_change_the_firmware_before_it_starts(firmware: Firmware) -> None:
