@@ -5,6 +5,7 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
+UNICORN_STAMP := $(VENV)/.unicorn-patched
 FW_BUILD := build/firmware
 
 .PHONY: demo test setup toolchain firmware lint bench clean
@@ -27,7 +28,7 @@ bench: setup firmware
 	$(BIN)/python bench/profile_overhead.py
 	$(BIN)/python bench/sweep_scaling.py
 
-setup: toolchain $(STAMP)
+setup: toolchain $(STAMP) $(UNICORN_STAMP)
 
 toolchain:
 	./scripts/install-toolchain.sh
@@ -36,6 +37,11 @@ $(STAMP): pyproject.toml setup.py $(wildcard cosim/iss/*.c cosim/iss/timing/*.c)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q -e '.[dev]'
+	touch $@
+
+# Unicorn rebuilt with cosim's changes (scripts/unicorn_patch.py), about a minute.
+$(UNICORN_STAMP): $(STAMP) scripts/unicorn_patch.py scripts/build_unicorn.py
+	$(BIN)/python scripts/build_unicorn.py
 	touch $@
 
 firmware: toolchain

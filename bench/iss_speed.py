@@ -10,9 +10,10 @@ ratio, per workload.
 A third row runs the ELF on Unicorn alone (the same memory map, no cycle clock, no
 peripherals): the ceiling for any clock built on Unicorn hooks. Its ratio to QEMU is
 Unicorn's own limit, and cosim's ratio to it is what the cycle clock costs. On
-load/store-heavy code Unicorn 2.1.4 is the limit: it emits an exit-request helper call
-after every guest load and store (perf shows ``helper_check_exit_request`` as the top
-symbol), which QEMU's translated code does not.
+load/store-heavy code the stock Unicorn 2.1.4 is the limit: it emits an exit-request helper
+call after every guest load and store (perf shows ``helper_check_exit_request`` as the top
+symbol), which QEMU's translated code does not. ``make setup`` rebuilds Unicorn without it
+(scripts/unicorn_patch.py); the first line printed says which library ran.
 
     .venv/bin/python bench/iss_speed.py [--workload alu_bound|compute] [--repeat N]
 """
@@ -34,6 +35,7 @@ from cosim.iss.board import load_board
 from cosim.iss.cpu import UNICORN_CPU_MODELS, Cpu
 from cosim.iss.elf import ElfImage
 from cosim.iss.memory_map import MemoryMap
+from cosim.iss.unicorn_calls import unicorn_patch_level
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from elf_patch import patched_copy
@@ -155,6 +157,8 @@ def main() -> int:
     if qemu is None:
         print("qemu-system-arm is missing: scripts/install-toolchain.sh --qemu installs it")
         return 2
+    level = unicorn_patch_level()
+    print(f"Unicorn: {'stock wheel' if level == 0 else f'with cosim changes, level {level}'}")
     for name in args.workload or list(WORKLOADS):
         small_n, large_n = WORKLOADS[name]
         measure(EXAMPLES / f"{name}.elf", small_n, large_n, qemu, args)

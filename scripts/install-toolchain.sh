@@ -1,11 +1,13 @@
 #!/usr/bin/env bash
 # Installs the Debian packages cosim needs when any is missing: the Arm cross compiler with
-# newlib (firmware), gdb-multiarch (debugger tests) and, with --qemu, qemu-system-arm (benchmark anchor).
+# newlib (firmware), gdb-multiarch (debugger tests), cmake (Unicorn with cosim's changes,
+# scripts/build_unicorn.py) and, with --qemu, qemu-system-arm (benchmark anchor).
 set -euo pipefail
 need=()
 command -v arm-none-eabi-gcc >/dev/null || need+=(gcc-arm-none-eabi)
 [ -f /usr/lib/arm-none-eabi/include/stdlib.h ] || need+=(libnewlib-arm-none-eabi)
 command -v gdb-multiarch >/dev/null || need+=(gdb-multiarch)
+command -v cmake >/dev/null || need+=(cmake)
 if [ "${1:-}" = "--qemu" ]; then
     command -v qemu-system-arm >/dev/null || need+=(qemu-system-arm)
 fi

@@ -36,6 +36,17 @@ def bare(function: Any) -> Any:
     return _RETURNS_STATUS(address_of(function))
 
 
+def unicorn_patch_level() -> int:
+    """Which of cosim's changes to Unicorn the loaded library carries (0: the stock wheel).
+
+    ``make setup`` rebuilds Unicorn with them (scripts/unicorn_patch.py): no exit check
+    after each RAM load and store, one inline check per block. Results are identical
+    either way; load/store-heavy firmware runs faster with them.
+    """
+    level = getattr(uclib, "uc_cosim_patch_level", None)
+    return int(level()) if level is not None else 0
+
+
 def engine_handle(uc: Any) -> ctypes.c_void_p:
     """The ``uc_engine *`` behind a Python ``Uc``, as a ctypes pointer argument."""
     handle = uc._uch

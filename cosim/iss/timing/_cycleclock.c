@@ -235,6 +235,12 @@ static inline __attribute__((always_inline)) void block_hook(void *uc, uint64_t 
     if (__builtin_expect(table != NULL && (s->attention | s->stop_requested) == 0, 1)) {
         uint32_t slot = slot_of(pc, size, s->table_mask);
         block_entry *e = &table[slot];
+        /* Linear probing displaces some blocks from their home slot; a hot one there
+           must not take the slow path on every execution. */
+        while (__builtin_expect(e->address != pc || e->size != size, 0) && e->size != 0) {
+            slot = (slot + 1) & s->table_mask;
+            e = &table[slot];
+        }
         if (__builtin_expect(e->address == pc && e->size == size, 1)) {
             uint64_t penalty = pc != s->fallthrough_address ? s->pending_penalty : 0;
             uint64_t end = s->cycles + penalty + e->cycles;

@@ -1,0 +1,183 @@
+"""cosim's changes to Unicorn's C sources, applied to an unpacked Unicorn source release.
+
+Unicorn 2.1.4 emits a helper call after every guest load and store, and another at every
+block's start, to see whether an exit was requested (perf shows
+``helper_check_exit_request`` as the top symbol on load/store-heavy firmware). QEMU's own
+translated code does neither. The changes:
+
+1. No exit check after each load and store in translated code. A RAM access on the fast
+   path cannot request an exit (nothing runs during it). An access on the slow path (MMIO
+   callbacks, memory hooks, invalid accesses) checks once it has finished and, when an
+   exit was requested, leaves with the PC restored to the accessing instruction, so the
+   access reruns on resume: the same behaviour as before, which cosim's stop-and-replay
+   timing relies on (DESIGN.md).
+2. At each block's start, an inline test of the exit-request counter; the helper runs
+   only when an exit was requested.
+3. ``uc_cosim_patch_level()``, exported, so cosim can tell this build from the stock one.
+
+Only the Arm target is built. Every change asserts that the text it replaces is there
+exactly once, so a new Unicorn release fails loudly here rather than half-patched.
+
+    python scripts/unicorn_patch.py UNPACKED_SOURCE_DIR
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+PATCH_LEVEL = 1
+
+_SLOW_PATH_EXIT = '''
+/* cosim: an exit requested during a slow-path access (an MMIO callback's emu_stop, an
+   invalid access) leaves at the accessing instruction, which reruns on resume. A RAM
+   access on the fast path cannot request one, so translated code carries no check. */
+static void cosim_exit_after_slow_access(CPUArchState *env, uintptr_t retaddr)
+{
+    struct uc_struct *uc = env->uc;
+    if (retaddr == 0 || !cpu_loop_exit_requested(uc->cpu)) {
+        return;
+    }
+    if (uc->nested_level == 1) {
+        tb_exec_unlock(uc);
+    }
+    uc->cpu->tcg_exit_req = 0;
+    if (uc->skip_sync_pc_on_exit) {
+        uc->skip_sync_pc_on_exit = false;
+        cpu_loop_exit(uc->cpu);
+    }
+    cpu_loop_exit_restore(uc->cpu, retaddr);
+}
+'''
+
+_LOAD_SIGNATURE = '''static inline uint64_t
+load_helper{suffix}(CPUArchState *env, target_ulong addr, TCGMemOpIdx oi,
+            uintptr_t retaddr, MemOp op, bool code_read,
+            FullLoadHelper *full_load)'''
+
+_STORE_SIGNATURE = '''static inline void
+store_helper{suffix}(CPUArchState *env, target_ulong addr, uint64_t val,
+             TCGMemOpIdx oi, uintptr_t retaddr, MemOp op)'''
+
+
+def _replace_once(path: Path, old: str, new: str) -> None:
+    text = path.read_text()
+    found = text.count(old)
+    if found != 1:
+        raise SystemExit(f"{path}: expected the text once, found it {found} times:\n{old}")
+    path.write_text(text.replace(old, new))
+
+
+def _drop_memory_op_checks(tcg_op: Path) -> None:
+    """Change 1, translation side: the six qemu_ld/st generators lose their check."""
+    text = tcg_op.read_text()
+    start = text.index("void tcg_gen_qemu_ld_i32(")
+    end = text.index("void tcg_gen_atomic_cmpxchg_i32(", start)
+    section = text[start:end]
+    if section.count("check_exit_request(tcg_ctx);") != 6:
+        raise SystemExit(f"{tcg_op}: expected six exit checks in the qemu_ld/st generators")
+    section = section.replace("check_exit_request(tcg_ctx);",
+                              "/* cosim: checked on the slow path only */")
+    tcg_op.write_text(text[:start] + section + text[end:])
+
+
+def _check_on_slow_path(cputlb: Path) -> None:
+    """Change 1, run-time side: the slow-path load and store check once they are done."""
+    load_wrapper = (_SLOW_PATH_EXIT + "\n" + _LOAD_SIGNATURE.format(suffix="_unchecked") + ";\n\n"
+                    + _LOAD_SIGNATURE.format(suffix="") + '''
+{
+    uint64_t value = load_helper_unchecked(env, addr, oi, retaddr, op, code_read, full_load);
+    if (!code_read) {
+        cosim_exit_after_slow_access(env, retaddr);
+    }
+    return value;
+}
+
+''' + _LOAD_SIGNATURE.format(suffix="_unchecked") + "\n{")
+    _replace_once(cputlb, _LOAD_SIGNATURE.format(suffix="") + "\n{", load_wrapper)
+    store_wrapper = (_STORE_SIGNATURE.format(suffix="_unchecked") + ";\n\n"
+                     + _STORE_SIGNATURE.format(suffix="") + '''
+{
+    store_helper_unchecked(env, addr, val, oi, retaddr, op);
+    cosim_exit_after_slow_access(env, retaddr);
+}
+
+''' + _STORE_SIGNATURE.format(suffix="_unchecked") + "\n{")
+    _replace_once(cputlb, _STORE_SIGNATURE.format(suffix="") + "\n{", store_wrapper)
+
+
+_TB_START = ("static inline void gen_tb_start(TCGContext *tcg_ctx, "
+             "TranslationBlock *tb)\n{\n")
+_TB_START_FIRST_LINE = "    TCGv_ptr puc = tcg_const_ptr(tcg_ctx, tcg_ctx->uc);"
+_TB_START_CHECK = """\
+    /* cosim: call the helper only when an exit was requested. Nothing is live yet
+       at a block's start, so a branch here is safe (MIPS delay slots: the old way). */
+    TCGLabel *cosim_no_exit = NULL;
+    if (tcg_ctx->delay_slot_flag == NULL) {
+        TCGv_i32 request = tcg_temp_new_i32(tcg_ctx);
+        cosim_no_exit = gen_new_label(tcg_ctx);
+        tcg_gen_ld_i32(tcg_ctx, request, tcg_ctx->cpu_env,
+                       offsetof(ArchCPU, neg.icount_decr.u32) - offsetof(ArchCPU, env));
+        tcg_gen_brcondi_i32(tcg_ctx, TCG_COND_GE, request, 0, cosim_no_exit);
+        tcg_temp_free_i32(tcg_ctx, request);
+    }
+"""
+_TB_START_END = """    gen_helper_check_exit_request(tcg_ctx, puc, tmp);
+    tcg_temp_free_i32(tcg_ctx, tmp);
+    tcg_temp_free_ptr(tcg_ctx, puc);
+"""
+_TB_START_LABEL = """    if (cosim_no_exit != NULL) {
+        gen_set_label(tcg_ctx, cosim_no_exit);
+    }
+"""
+_NEXT_FUNCTION = "}\n\nstatic inline void gen_tb_end"
+
+
+def _inline_block_start_check(gen_icount: Path) -> None:
+    """Change 2."""
+    _replace_once(gen_icount, _TB_START + _TB_START_FIRST_LINE,
+                  _TB_START + _TB_START_CHECK + _TB_START_FIRST_LINE)
+    _replace_once(gen_icount, _TB_START_END + _NEXT_FUNCTION,
+                  _TB_START_END + _TB_START_LABEL + _NEXT_FUNCTION)
+
+
+_PATCH_LEVEL_FUNCTION = """\
+/* cosim: which of cosim's changes this build carries (scripts/unicorn_patch.py). */
+UNICORN_EXPORT
+int uc_cosim_patch_level(void)
+{{
+    return {level};
+}}
+
+"""
+_UC_VERSION = "UNICORN_EXPORT\nunsigned int uc_version("
+
+
+def _export_patch_level(uc_c: Path) -> None:
+    """Change 3."""
+    _replace_once(uc_c, _UC_VERSION,
+                  _PATCH_LEVEL_FUNCTION.format(level=PATCH_LEVEL) + _UC_VERSION)
+
+
+def _arm_only(cmake_lists: Path) -> None:
+    text = cmake_lists.read_text()
+    marker = 'set(UNICORN_ARCH "'
+    start = text.index(marker) + len(marker)
+    end = text.index('"', start)
+    cmake_lists.write_text(text[:start] + "arm" + text[end:])
+
+
+def apply(source: Path) -> None:
+    """Apply every change to the Unicorn C sources under ``source`` (the ``src`` folder of
+    an unpacked source release)."""
+    _drop_memory_op_checks(source / "qemu/tcg/tcg-op.c")
+    _check_on_slow_path(source / "qemu/accel/tcg/cputlb.c")
+    _inline_block_start_check(source / "qemu/include/exec/gen-icount.h")
+    _export_patch_level(source / "uc.c")
+    _arm_only(source / "CMakeLists.txt")
+
+
+if __name__ == "__main__":
+    if len(sys.argv) != 2:
+        raise SystemExit(__doc__)
+    apply(Path(sys.argv[1]))
