@@ -28,9 +28,10 @@ ROWS = [(1, 0, 1, 0), (0, 1, 1, 0), (0, 1, 0, 1), (1, 0, 0, 1)]   # Arduino 4-wi
 PIN_GAP_S = 4e-6            # between two digitalWrite calls of one step
 OBSERVE_S = 0.5e-3
 
-# Bounds on |adaptive - reference| over the whole drive (measured: 3e-7 rad, 2.4e-4 rad/s,
-# 1.8e-6 A, 1e-7 s).  A full step is 0.0314 rad and the held phase current 0.33 A: the
-# bounds are 1e-4 of a step and 3e-5 of the current.
+# Bounds on |adaptive - reference| over the whole drive (measured with LSODA: 3e-7 rad,
+# 2.4e-4 rad/s, 1.8e-6 A, 1e-7 s; with DOPRI5: 1.4e-7 rad, 1.1e-4 rad/s, 1.1e-6 A).  A
+# full step is 0.0314 rad and the held phase current 0.33 A: the bounds are 1e-4 of a
+# step and 3e-5 of the current.
 ANGLE_BOUND_RAD = 3e-6
 SPEED_BOUND_RAD_S = 2e-3
 CURRENT_BOUND_A = 1e-5
@@ -107,10 +108,20 @@ def _simulate(solver: Solver) -> tuple[np.ndarray, list[LocatedEvent], StepperMo
     return np.array(rows), events, plant
 
 
+# LSODA, and DOPRI5: the testbench's, whose restarts begin at the step size reached.
+METHODS = ("LSODA", "DOPRI5")
+
+
 @pytest.fixture(scope="module")
-def runs() -> dict[str, tuple[np.ndarray, list[LocatedEvent], StepperMotor]]:
-    return {"adaptive": _simulate(AdaptiveSolver("LSODA")),
-            "reference": _simulate(SolveIvpReference())}
+def reference() -> tuple[np.ndarray, list[LocatedEvent], StepperMotor]:
+    return _simulate(SolveIvpReference())
+
+
+@pytest.fixture(scope="module", params=METHODS)
+def runs(request: pytest.FixtureRequest,
+         reference: tuple[np.ndarray, list[LocatedEvent], StepperMotor]
+         ) -> dict[str, tuple[np.ndarray, list[LocatedEvent], StepperMotor]]:
+    return {"adaptive": _simulate(AdaptiveSolver(request.param)), "reference": reference}
 
 
 def test_the_drive_exercises_sticking_reversing_and_running(runs: dict) -> None:
@@ -138,6 +149,7 @@ def test_same_events_at_the_same_times(runs: dict) -> None:
     assert np.max(np.abs(times)) < EVENT_TIME_BOUND_S
 
 
-def test_recommended_tolerances_are_what_the_solver_uses() -> None:
-    rtol, atol = AdaptiveSolver("LSODA").tolerances(StepperMotor())
+@pytest.mark.parametrize("method", METHODS)
+def test_recommended_tolerances_are_what_the_solver_uses(method: str) -> None:
+    rtol, atol = AdaptiveSolver(method).tolerances(StepperMotor())
     assert (rtol, atol) == (RECOMMENDED_TOLERANCES["rtol"], RECOMMENDED_TOLERANCES["atol"])

@@ -22,7 +22,7 @@ def _signed(word: int) -> int:
 def checkpoints(sketch: Callable[[str], Path]) -> list[tuple[float, int, int, float]]:
     """(time, step rate, commanded steps, rotor steps) every 10 ms to the ramp's end."""
     plant = StepperMotor()
-    sim = Simulation("cosim-uno", sketch("stepper"), plant, wiring=WIRING, solver="lsoda")
+    sim = Simulation("cosim-uno", sketch("stepper"), plant, wiring=WIRING, solver="dopri5")
     rotor = plant.index_of_output("rotor_steps")
     samples = []
     while sim.time_s < 8.0 and not sim.cpu.read_words("ramp_done", 1)[0]:
@@ -53,25 +53,27 @@ def test_loses_steps_above_its_pull_out_rate(
     assert checkpoints[-1][2] - checkpoints[-1][3] > 100
 
 
-def test_lsoda_agrees_with_rk45_over_the_first_revolution(
+def test_dopri5_agrees_with_lsoda_over_the_first_revolution(
         sketch: Callable[[str], Path], checkpoints: list[tuple[float, int, int, float]]) -> None:
+    # The testbench's solver (DOPRI5 on floats, restarted at the step size it had
+    # reached) against scipy's LSODA, another method with its own restarts.
     plant = StepperMotor()
-    sim = Simulation("cosim-uno", sketch("stepper"), plant, wiring=WIRING, solver="rk45")
+    sim = Simulation("cosim-uno", sketch("stepper"), plant, wiring=WIRING, solver="lsoda")
     rotor = plant.index_of_output("rotor_steps")
-    for time_s, _rate, _commanded, lsoda_rotor in checkpoints[:50]:
+    for time_s, _rate, _commanded, dopri5_rotor in checkpoints[:50]:
         sim.run(until_s=time_s)
         assert sim.runner is not None
-        assert sim.runner.output(rotor) == pytest.approx(lsoda_rotor, abs=1e-4)
+        assert sim.runner.output(rotor) == pytest.approx(dopri5_rotor, abs=1e-4)
 
 
 def test_same_run_twice_is_bit_identical(sketch: Callable[[str], Path]) -> None:
-    # The solver keeps one scipy integration across calls that continue one another and
-    # restarts at every pin write and located event: all decided by the run itself, so
-    # two runs give the same rotor, bit for bit.
+    # The solver keeps one integration across calls that continue one another, and
+    # restarts at every pin write and located event at the step size the last one
+    # reached: all decided by the run itself, so two runs give the same rotor, bit for bit.
     def rotor_samples() -> list[tuple[float, ...]]:
         plant = StepperMotor()
         sim = Simulation("cosim-uno", sketch("stepper"), plant, wiring=WIRING,
-                         solver="lsoda")
+                         solver="dopri5")
         rotor = plant.index_of_output("rotor_steps")
         samples = []
         while sim.time_s < 0.6:

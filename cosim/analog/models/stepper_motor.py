@@ -34,11 +34,14 @@ IN1, IN2 drive phase A through channel A and IN3, IN4 phase B through channel B;
 enable pins are jumpered high, as on the common L298N modules. Nonlinear: use an
 adaptive solver, with :data:`RECOMMENDED_TOLERANCES` (the ones the testbench runs). It is
 given no Jacobian on purpose: with one LSODA switched to its stiff method and ran slower.
+The right-hand side is also given on lists of floats (:meth:`derivatives_held`), which the
+testbench's DOPRI5 steps on without numpy.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -111,8 +114,11 @@ class StepperMotor(Plant):
         # derivative calls, so the bridge is evaluated once per change.
         self._inputs_key: list[float] = []
         self._phase_V = (0.0, 0.0)
+        # derivatives' right-hand side for the last (input, mode), as derivatives_held.
+        self._held_key: tuple[list[float], int] | None = None
         # +1 or -1: turning that way (friction -F or +F); 0: stuck by dry friction.
         self.direction = self._direction_at_rest(0.0)
+        self._held = self.derivatives_held(np.zeros(4))
 
     def initial_state(self) -> np.ndarray:
         """At rest on the position of sequence row 0 (N theta = 45 deg), no current."""
@@ -151,21 +157,38 @@ class StepperMotor(Plant):
 
     def derivatives(self, t_s: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """[dtheta/dt (rad/s), dw/dt (rad/s^2), di_a/dt, di_b/dt (A/s)]."""
-        angle, speed, i_a, i_b = x.tolist()
+        key = (u.tolist(), self.direction)
+        if key != self._held_key:
+            self._held_key, self._held = key, self.derivatives_held(u)
+        return np.array(self._held(t_s, x.tolist()))
+
+    def derivatives_held(self, u: np.ndarray) -> Callable[[float, list[float]], list[float]]:
+        """:meth:`derivatives` on lists of floats for input ``u`` and the present mode.
+
+        The bridge voltages, the mode and the parameters are bound once, as locals: an
+        adaptive solver calls this several times per step, and attribute look-ups were
+        half of its cost."""
         v_a, v_b = self._phase_voltages(u)
-        electrical = self._n * angle
-        sin_e, cos_e = math.sin(electrical), math.cos(electrical)
-        k_speed = self._k * speed
-        di_a = (v_a - self._r * i_a + k_speed * sin_e) * self._inv_l
-        di_b = (v_b - self._r * i_b - k_speed * cos_e) * self._inv_l
-        direction = self.direction
-        if direction == 0:
-            accel = 0.0          # stuck: dry friction holds the rotor (speed is zero)
-        else:
-            torque = (self._k * (i_b * cos_e - i_a * sin_e)
-                      - self._detent * math.sin(4.0 * electrical))
-            accel = (torque - self._viscous * speed - direction * self._friction) * self._inv_j
-        return np.array([speed, accel, di_a, di_b])
+        n, k, r, inv_l = self._n, self._k, self._r, self._inv_l
+        inv_j = self._inv_j
+        stuck = self.direction == 0
+        detent, viscous = self._detent, self._viscous
+        friction = self.direction * self._friction
+        sin, cos = math.sin, math.cos
+
+        def rates(t_s: float, x: list[float]) -> list[float]:
+            angle, speed, i_a, i_b = x
+            electrical = n * angle
+            sin_e, cos_e = sin(electrical), cos(electrical)
+            k_speed = k * speed
+            di_a = (v_a - r * i_a + k_speed * sin_e) * inv_l
+            di_b = (v_b - r * i_b - k_speed * cos_e) * inv_l
+            if stuck:
+                return [speed, 0.0, di_a, di_b]   # dry friction holds the rotor (speed 0)
+            torque = k * (i_b * cos_e - i_a * sin_e) - detent * sin(4.0 * electrical)
+            return [speed, (torque - viscous * speed - friction) * inv_j, di_a, di_b]
+
+        return rates
 
     def output(self, t_s: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """States, the rotor position in full steps, and the torque (N m)."""

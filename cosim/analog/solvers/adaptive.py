@@ -1,7 +1,9 @@
 """Error-controlled integration for nonlinear plants, on scipy's ODE solver classes.
 
 This drives the same solver classes that ``scipy.integrate.solve_ivp`` dispatches to
-(RK45, LSODA, Radau, BDF), one step at a time, rather than calling solve_ivp itself.
+(RK45, LSODA, Radau, BDF), one step at a time, rather than calling solve_ivp itself, or
+DOPRI5 (:mod:`cosim.analog.solvers.dopri`: RK45's method on plain floats, several times
+cheaper per step for a small plant).
 That keeps event semantics identical to the ZOH and RK4 solvers: solve_ivp counts a
 crossing from g = 0, so restarting exactly on a root it just reported can report the
 same root again; here every located time is on the post-crossing side.  Each step's
@@ -16,6 +18,10 @@ size and (LSODA, BDF) its order and history, instead of starting again from a ti
 step at order one.  Each call still ends on a step end at exactly its requested instant,
 as before (never on an interpolated state, which error control does not bound where the
 right-hand side has a kink, such as a rate limit).
+
+DOPRI5 also restarts cheaply: a new integration for the same plant starts at the step
+size the previous one had reached, rather than at an estimated first step, so an input
+change or an event costs about one step more, not a ramp of small steps.
 """
 
 from __future__ import annotations
@@ -29,10 +35,12 @@ from scipy.integrate import BDF, LSODA, RK45, OdeSolver, Radau
 
 from cosim.analog.plant import EventSpec, Plant
 from cosim.analog.solvers.base import AdvanceResult, SolverError, checked_arguments
+from cosim.analog.solvers.dopri import Dopri5, ListDerivatives, ListRhs
 from cosim.analog.solvers.events import EventScanner, advance_with_events, crossed
 
-_METHODS: dict[str, type[OdeSolver]] = {"RK45": RK45, "LSODA": LSODA, "Radau": Radau,
-                                        "BDF": BDF}
+_SCIPY_METHODS: dict[str, type[OdeSolver]] = {"RK45": RK45, "LSODA": LSODA, "Radau": Radau,
+                                              "BDF": BDF}
+_METHODS = (*_SCIPY_METHODS, "DOPRI5")
 _USES_JACOBIAN = frozenset({"LSODA", "Radau", "BDF"})
 _STIFF = frozenset({"LSODA", "Radau", "BDF"})
 
@@ -57,7 +65,7 @@ class _Chain:
     plant: Plant
     u: np.ndarray
     modes: object
-    solver: OdeSolver
+    solver: OdeSolver | Dopri5
     scanner: EventScanner | None
     t_s: float
     x: np.ndarray
@@ -78,7 +86,7 @@ def _same(a: object, b: object) -> bool:
         return False
 
 
-def _lsoda_work(solver: OdeSolver) -> np.ndarray | None:
+def _lsoda_work(solver: OdeSolver | Dopri5) -> np.ndarray | None:
     """LSODA's real work array, whose first entry is its critical time (t_bound), when
     this scipy keeps LSODA's state per instance; else None.
 
@@ -93,13 +101,13 @@ def _lsoda_work(solver: OdeSolver) -> np.ndarray | None:
     return work if isinstance(work, np.ndarray) else None
 
 
-def _extendable(solver: OdeSolver) -> bool:
+def _extendable(solver: OdeSolver | Dopri5) -> bool:
     """Whether a finished solver may be sent on to a later t_bound (and stay alive while
     other solvers run): always for the Python solvers, for LSODA on per-instance state."""
     return not isinstance(solver, LSODA) or _lsoda_work(solver) is not None
 
 
-def _extend(solver: OdeSolver, t1_s: float) -> None:
+def _extend(solver: OdeSolver | Dopri5, t1_s: float) -> None:
     """Sends a solver that finished at its t_bound on to ``t1_s`` (s).
 
     The Python solvers read ``t_bound`` at every step; LSODA also holds it as its critical
@@ -115,7 +123,7 @@ def _extend(solver: OdeSolver, t1_s: float) -> None:
 class AdaptiveSolver:
     """Adaptive-step integration with relative/absolute tolerances on the state.
 
-    ``method`` is one of RK45, LSODA, Radau, BDF (case-insensitive); when omitted,
+    ``method`` is one of RK45, LSODA, Radau, BDF, DOPRI5 (case-insensitive); when omitted,
     ``stiff=True`` picks Radau and otherwise RK45.  ``atol`` is in state units (a float
     or one value per state).  When ``rtol``/``atol`` are not given, the plant's own
     ``solver_tolerances`` mapping (keys "rtol", "atol") supplies them if it has one,
@@ -143,6 +151,8 @@ class AdaptiveSolver:
         self.max_events = max_events
         self.continue_between_calls = continue_between_calls
         self._chain: _Chain | None = None
+        # DOPRI5: (plant, step size in s) where the last integration ended.
+        self._step_hint: tuple[Plant, float] | None = None
 
     def tolerances(self, plant: Plant) -> tuple[float, Tolerance]:
         """(rtol, atol) used for ``plant``: the solver's own, else the plant's, else the
@@ -169,6 +179,14 @@ class AdaptiveSolver:
             return plant.derivatives(t_s, x, u)
 
         rtol, atol = self.tolerances(plant)
+        scanner = EventScanner(plant, u, self.event_time_tolerance_s) if plant.events() else None
+        g = scanner.values(t_a_s, x_a) if scanner is not None else []
+        if self.method == "DOPRI5":
+            hint = self._step_hint
+            first_step_s = hint[1] if hint is not None and hint[0] is plant else None
+            dopri = Dopri5(_list_rhs(plant, u), t_a_s, x_a, t1_s, rtol=rtol, atol=atol,
+                           max_step=self.max_step_s, first_step_s=first_step_s)
+            return _Chain(plant, u, plant.snapshot(), dopri, scanner, t_a_s, x_a.copy(), g)
         options: dict[str, object] = {"rtol": rtol, "atol": atol, "max_step": self.max_step_s}
         if self.method in _USES_JACOBIAN and plant.jacobian(t_a_s, x_a, u) is not None:
             def jacobian(t_s: float, x: np.ndarray) -> np.ndarray:
@@ -177,9 +195,7 @@ class AdaptiveSolver:
                 return matrix
 
             options["jac"] = jacobian
-        solver = _METHODS[self.method](rhs, t_a_s, x_a, t1_s, **options)
-        scanner = EventScanner(plant, u, self.event_time_tolerance_s) if plant.events() else None
-        g = scanner.values(t_a_s, x_a) if scanner is not None else []
+        solver = _SCIPY_METHODS[self.method](rhs, t_a_s, x_a, t1_s, **options)
         return _Chain(plant, u, plant.snapshot(), solver, scanner, t_a_s, x_a.copy(), g)
 
     def _segment(self, plant: Plant, t_a_s: float, x_a: np.ndarray, u: np.ndarray,
@@ -204,10 +220,16 @@ class AdaptiveSolver:
             # scipy's solvers put a new array in y at every step, never write into it.
             hit = self._first_event(chain, t_b_s, solver.y)
             if hit is not None:
+                self._remember_step(chain)
                 return hit
+        self._remember_step(chain)
         if self.continue_between_calls and _extendable(solver):
             self._chain = chain
         return t1_s, chain.x.copy(), None
+
+    def _remember_step(self, chain: _Chain) -> None:
+        if isinstance(chain.solver, Dopri5):
+            self._step_hint = (chain.plant, chain.solver.h_abs)
 
     def _first_event(self, chain: _Chain, t_b_s: float, x_b: np.ndarray
                      ) -> tuple[float, np.ndarray, EventSpec] | None:
@@ -239,3 +261,17 @@ class AdaptiveSolver:
             return None
         spec, t_event_s, x_event = hit
         return t_event_s, x_event, spec
+
+
+_GIVES_LIST_RHS: dict[type, bool] = {}   # a Protocol check costs microseconds: once a class
+
+
+def _list_rhs(plant: Plant, u: np.ndarray) -> ListRhs:
+    """The plant's right-hand side on lists of floats, with ``u`` and the modes held."""
+    kind = type(plant)
+    gives = _GIVES_LIST_RHS.get(kind)
+    if gives is None:
+        gives = _GIVES_LIST_RHS[kind] = isinstance(plant, ListDerivatives)
+    if gives:
+        return cast(ListDerivatives, plant).derivatives_held(u)
+    return lambda t_s, x: plant.derivatives(t_s, np.array(x), u).tolist()

@@ -12,7 +12,7 @@ from cosim.analog.solvers.base import Solver
 from cosim.analog.solvers.rk4 import Rk4Solver
 from cosim.analog.solvers.zoh import ZohSolver
 
-SOLVER_NAMES = ("zoh", "rk45", "lsoda", "radau", "bdf", "rk4")
+SOLVER_NAMES = ("zoh", "rk45", "dopri5", "lsoda", "radau", "bdf", "rk4")
 
 # RK4's local error per step is about (h·|λ|)^5 / 120; at h·|λ| = 0.1 that is ~1e-7 of
 # the state's change, a sensible default when the caller gives no step.
@@ -54,7 +54,7 @@ def choose_solver(plant: Plant, preference: str | None = None, **options: object
     if name == "zoh":
         if plant.linear() is None:
             raise ValueError(f"the ZOH solver needs a linear plant; {type(plant).__name__} "
-                             f"is nonlinear (try one of rk45, lsoda, radau, bdf, rk4)")
+                             f"is nonlinear (try one of rk45, dopri5, lsoda, radau, bdf, rk4)")
         return ZohSolver(**options)  # type: ignore[arg-type]
     if name == "rk4":
         if "max_step_s" not in options:
@@ -64,6 +64,6 @@ def choose_solver(plant: Plant, preference: str | None = None, **options: object
                                  f"(fastest rate {rate_per_s!r} 1/s): pass max_step_s")
             options["max_step_s"] = _RK4_STEP_TIMES_FASTEST_RATE / rate_per_s
         return Rk4Solver(**options)  # type: ignore[arg-type]
-    if name in ("rk45", "lsoda", "radau", "bdf"):
+    if name in ("rk45", "dopri5", "lsoda", "radau", "bdf"):
         return AdaptiveSolver(name, **options)  # type: ignore[arg-type]
     raise ValueError(f"unknown solver {preference!r}; choose one of {', '.join(SOLVER_NAMES)}")
