@@ -17,7 +17,6 @@ from typing import Any
 from unicorn import (
     UC_ARCH_ARM,
     UC_HOOK_INSN_INVALID,
-    UC_HOOK_INTR,
     UC_HOOK_MEM_FETCH_UNMAPPED,
     UC_HOOK_MEM_READ_UNMAPPED,
     UC_HOOK_MEM_WRITE_PROT,
@@ -45,6 +44,7 @@ from cosim.iss.exception_engine import (
 from cosim.iss.faults import CpuFault, FaultInfo, FaultKind
 from cosim.iss.memory_map import MemoryMap
 from cosim.iss.mmio_access import MmioAccesses
+from cosim.iss.raw_callbacks import RawCallbacks
 from cosim.iss.register_batch import CoreRegister, RegisterBatch
 from cosim.iss.scheduler import CycleScheduler
 from cosim.iss.semihosting import SEMIHOSTING_BKPT_IMMEDIATE, Semihosting
@@ -141,7 +141,8 @@ class Cpu:
         write = console if console is not None else _write_stdout
         self.semihosting = Semihosting(self.uc, write, board.clock_hz, lambda: self.clock.cycles)
 
-        self.uc.hook_add(UC_HOOK_INTR, self._on_interrupt)
+        self.callbacks = RawCallbacks(self.uc)
+        self.callbacks.add_interrupt_hook(self._on_interrupt)
         self.uc.hook_add(UC_HOOK_INSN_INVALID, self._on_invalid_instruction)
         self.memory.add_memory_hook(
             UC_HOOK_MEM_READ_UNMAPPED | UC_HOOK_MEM_WRITE_UNMAPPED | UC_HOOK_MEM_FETCH_UNMAPPED
@@ -216,8 +217,8 @@ class Cpu:
     def attach(self, device: MmioDevice) -> None:
         """Put a memory-mapped device on the bus (before running)."""
         for page in self.bus.attach(device):
-            self.uc.mmio_map(page, PAGE_BYTES, self.mmio.on_read, page,
-                             self.mmio.on_write, page)
+            self.callbacks.map_mmio(page, PAGE_BYTES, self.mmio.on_read, self.mmio.on_write, page)
+        self.mmio.forget_routes()
 
     def debug_hooks(self) -> DebugHooks:
         """The breakpoint/watchpoint hooks, created on first use (a debugger attached)."""
@@ -453,6 +454,7 @@ class Cpu:
         self._running_exact = until != self._no_until or count != 0
         try:
             self.uc.emu_start(pc | 1, until, count=count)
+            self.callbacks.raise_error()
         except UcError as raised:
             error = raised
         reason = clock.take_stop_reason()
@@ -641,7 +643,7 @@ class Cpu:
 
     # --- Unicorn hooks (rare events only) ---------------------------------------------
 
-    def _on_interrupt(self, uc: Uc, number: int, _user: object) -> None:
+    def _on_interrupt(self, number: int) -> None:
         pc = self._pc.get()
         if number == 2:
             self._pause = _Pause.SVC
@@ -664,7 +666,7 @@ class Cpu:
             self._fault = FaultInfo(FaultKind.UNMAPPED_FETCH, pc,
                                     detail=f"Unicorn interrupt {number}")
             self._pause = _Pause.FAULT
-        uc.emu_stop()
+        self.uc.emu_stop()
 
     def _return_in_hook(self, exc_return: int) -> bool:
         """Return from an exception without leaving emu_start: the return writes PC and

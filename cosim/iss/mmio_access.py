@@ -17,7 +17,7 @@ from typing import Any
 from unicorn import UC_HOOK_MEM_READ, UC_HOOK_MEM_WRITE, UC_MEM_WRITE
 
 from cosim.iss.access_locator import AccessLocator
-from cosim.iss.bus import PeripheralBus
+from cosim.iss.bus import MmioDevice, PeripheralBus
 from cosim.iss.faults import FaultInfo, FaultKind
 from cosim.iss.register_batch import CoreRegister
 from cosim.iss.scheduler import CycleScheduler
@@ -26,6 +26,7 @@ from cosim.iss.timing.clock import CycleClock
 from cosim.iss.timing.cost_model import BlockFlags
 
 Access = tuple[bool, int]  # (is_write, address)
+Route = tuple[MmioDevice | None, bool, bool]  # (device, timed read, timed write)
 
 
 class MmioAccesses:
@@ -41,6 +42,7 @@ class MmioAccesses:
         self._uc = uc
         self._bus = bus
         self._clock = clock
+        self._clock_state = clock.state  # its ``cycles`` is the clock's count, as an int
         self._scheduler = scheduler
         self._scs = scs
         self._pc = pc
@@ -50,6 +52,7 @@ class MmioAccesses:
         self._replay: Access | None = None  # the access to apply when it reruns
         self._replay_cycles = 0
         self._alignment_hook: int | None = None
+        self._routes: dict[int, Route] = {}
 
     # --- the CPU's side -------------------------------------------------------------
 
@@ -80,30 +83,51 @@ class MmioAccesses:
 
     # --- Unicorn's callbacks ----------------------------------------------------------
 
-    def on_read(self, uc: Any, offset: int, size: int, page: int) -> int:
+    def _route(self, address: int) -> Route:
+        """The device at ``address`` and whether its reads and writes are timed (fixed
+        once attached, like the decoding: kept per address)."""
+        route = self._routes.get(address)
+        if route is None:
+            device = self._bus.device_at(address)
+            if device is None:
+                route = (None, False, False)
+            else:
+                route = (device, device.is_timed(address, False), device.is_timed(address, True))
+            self._routes[address] = route
+        return route
+
+    def forget_routes(self) -> None:
+        """A device was attached: decode every address again."""
+        self._routes.clear()
+
+    def on_read(self, offset: int, size: int, page: int) -> int:
         """A load from a peripheral page: the value loaded."""
         address = page + offset
-        device = self._bus.device_at(address)
+        route = self._routes.get(address) or self._route(address)
+        device = route[0]
         if device is None:
             return self._unmapped(False, address)
-        if self._replay == (False, address):
+        replay = self._replay
+        if replay is not None and replay == (False, address):
             self._replay = None
             return device.read(address, size, self._replay_cycles)
-        if device.is_timed(address, False):
+        if route[1]:
             cycle = self._cycle_of_access(address, False, None, stop_after=False)
             if cycle is None:
                 return self._stop_for_replay(False, address)
             return device.read(address, size, cycle)
-        return device.read(address, size, self._clock.cycles)
+        return device.read(address, size, self._clock_state.cycles)
 
-    def on_write(self, uc: Any, offset: int, size: int, value: int, page: int) -> None:
+    def on_write(self, offset: int, size: int, value: int, page: int) -> None:
         """A store to a peripheral page."""
         address = page + offset
-        device = self._bus.device_at(address)
+        route = self._routes.get(address) or self._route(address)
+        device = route[0]
         if device is None:
             self._unmapped(True, address)
             return
-        if self._replay == (True, address):
+        replay = self._replay
+        if replay is not None and replay == (True, address):
             self._replay = None
             device.write(address, size, value, self._replay_cycles)
             if device is self._scs:
@@ -111,7 +135,7 @@ class MmioAccesses:
             else:
                 self._stop_for_new_events()
             return
-        if device.is_timed(address, True):
+        if route[2]:
             cycle = self._cycle_of_access(address, True, value, stop_after=device is self._scs)
             if cycle is None:
                 self._stop_for_replay(True, address)
@@ -119,7 +143,7 @@ class MmioAccesses:
             device.write(address, size, value, cycle)
             self._stop_for_new_events()
             return
-        device.write(address, size, value, self._clock.cycles)
+        device.write(address, size, value, self._clock_state.cycles)
 
     def _cycle_of_access(self, address: int, is_write: bool, value: int | None, *,
                          stop_after: bool) -> int | None:

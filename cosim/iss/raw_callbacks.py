@@ -1,0 +1,99 @@
+"""Unicorn callbacks registered with libunicorn directly, without the binding's wrappers.
+
+The binding calls each Python callback through two wrapper frames that pack ``*args``
+and ``**kwargs`` (its exception guard and its per-hook-type adapter). The peripheral
+accesses and the exception return come several times per interrupt, so these
+callbacks go to ctypes function pointers of their own, with the same guard: the first
+exception a callback raises is kept, the emulation stops, and :meth:`raise_error` (called
+after every ``emu_start``) raises it as the binding would.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from collections.abc import Callable
+from typing import Any
+
+from unicorn import UC_HOOK_INTR, UcError
+from unicorn.unicorn_py3.unicorn import uclib
+
+from cosim.iss.unicorn_calls import engine_handle
+
+MmioRead = Callable[[int, int, int], int]  # (offset, size_bytes, user) -> value
+MmioWrite = Callable[[int, int, int, int], None]  # (offset, size_bytes, value, user)
+InterruptHook = Callable[[int], None]  # (interrupt number)
+
+# uint64_t (*)(uc_engine *, uint64_t offset, unsigned size, void *user) and its write
+# twin; ``user`` travels in the Python closure instead, so libunicorn gets NULL.
+_MMIO_READ = ctypes.CFUNCTYPE(ctypes.c_uint64, ctypes.c_void_p, ctypes.c_uint64,
+                              ctypes.c_uint, ctypes.c_void_p)
+_MMIO_WRITE = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_uint64, ctypes.c_uint,
+                               ctypes.c_uint64, ctypes.c_void_p)
+_HOOK_INTR = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_uint32, ctypes.c_void_p)
+
+
+class RawCallbacks:
+    """The directly registered callbacks of one Unicorn engine, and their first error."""
+
+    def __init__(self, uc: Any) -> None:
+        self._uc = uc
+        self._handle = engine_handle(uc)
+        self._kept: list[Any] = []  # libunicorn holds only the C pointers
+        self.error: BaseException | None = None
+
+    def _fail(self, error: BaseException) -> None:
+        if self.error is None:
+            self.error = error
+        self._uc.emu_stop()
+
+    def map_mmio(self, address: int, size_bytes: int, read: MmioRead, write: MmioWrite,
+                 user: int) -> None:
+        """Map ``size_bytes`` at ``address`` as MMIO served by ``read`` and ``write``."""
+        fail = self._fail
+
+        def on_read(_uc: object, offset: int, size: int, _user: object) -> int:
+            try:
+                return read(offset, size, user)
+            except BaseException as error:  # raised again after emu_start
+                fail(error)
+                return 0
+
+        def on_write(_uc: object, offset: int, size: int, value: int, _user: object) -> None:
+            try:
+                write(offset, size, value, user)
+            except BaseException as error:  # raised again after emu_start
+                fail(error)
+
+        read_pointer, write_pointer = _MMIO_READ(on_read), _MMIO_WRITE(on_write)
+        status = uclib.uc_mmio_map(self._handle, address, size_bytes,
+                                   ctypes.cast(read_pointer, ctypes.c_void_p), None,
+                                   ctypes.cast(write_pointer, ctypes.c_void_p), None)
+        if status != 0:
+            raise UcError(status)
+        self._kept += [read_pointer, write_pointer]
+
+    def add_interrupt_hook(self, hook: InterruptHook) -> None:
+        """Call ``hook(number)`` at every interrupt Unicorn raises (SVC, BKPT, EXC_RETURN)."""
+        fail = self._fail
+
+        def on_interrupt(_uc: object, number: int, _user: object) -> None:
+            try:
+                hook(number)
+            except BaseException as error:  # raised again after emu_start
+                fail(error)
+
+        pointer = _HOOK_INTR(on_interrupt)
+        handle = ctypes.c_size_t()
+        status = uclib.uc_hook_add(self._handle, ctypes.byref(handle), UC_HOOK_INTR,
+                                   ctypes.cast(pointer, ctypes.c_void_p), None,
+                                   ctypes.c_uint64(1), ctypes.c_uint64(0))
+        if status != 0:
+            raise UcError(status)
+        self._kept.append(pointer)
+
+    def raise_error(self) -> None:
+        """Raise (and forget) the first exception a callback raised since the last call."""
+        error = self.error
+        if error is not None:
+            self.error = None
+            raise error
