@@ -97,10 +97,14 @@ class ZohSolver:
                                    self.max_events)
 
     def _sample_count(self, disc: ZohDiscretisation, h_s: float) -> int:
-        if not math.isfinite(disc.fastest_rate_per_s):
+        rate_per_s = disc.fastest_rate_per_s
+        if not math.isfinite(rate_per_s):
             return self.max_event_samples
-        wanted = math.ceil(h_s * disc.fastest_rate_per_s * _SAMPLES_PER_FASTEST_TIME_CONSTANT)
-        return min(self.max_event_samples, max(1, wanted))
+        wanted = math.ceil(h_s * rate_per_s * _SAMPLES_PER_FASTEST_TIME_CONSTANT)
+        # Comparisons rather than min/max: this runs at every synchronisation.
+        if wanted >= self.max_event_samples:
+            return self.max_event_samples
+        return wanted if wanted > 1 else 1
 
     def _affine_scan(self, plant: Plant, specs: tuple[EventSpec, ...]) -> AffineScan | None:
         """The compiled scan of ``specs`` when every one declares its affine form, else None."""
@@ -133,7 +137,9 @@ class ZohSolver:
         h_s = t1_s - t_a_s
         if h_s <= 0.0:
             return t1_s, x_a, None
-        disc = self.discretisation(plant)
+        disc = self._last
+        if disc is None or plant.linear() is not self._last_form:
+            disc = self.discretisation(plant)
         specs = plant.events()
         if not specs:  # the mode an event switched to may have none
             return t1_s, disc.propagate(x_a, u, h_s), None
@@ -148,7 +154,7 @@ class ZohSolver:
             states = disc.states_along(x_a, u, h_s, samples)
             x_end = states[-1]
             rows = states.tolist()
-        scan = self._affine_scan(plant, specs)
+        scan = self._last_scan if specs is self._last_specs else self._affine_scan(plant, specs)
         if scan is not None and not scan(x_a.tolist(), rows, u.tolist()):
             return t1_s, x_end, None
         # A crossing (or events without affine forms): locate it through event_value, which
