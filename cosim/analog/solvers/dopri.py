@@ -26,6 +26,8 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from scipy.integrate import RK45
 
+from cosim.analog.plant import compile_generated
+
 ListRhs = Callable[[float, list[float]], list[float]]
 """(t_s, state as a list of floats) -> derivatives as a list of floats."""
 
@@ -89,6 +91,7 @@ class Dopri5:
         if len(self._atol) != n:
             raise ValueError(f"atol has {len(self._atol)} values for {n} states")
         self._max_step = float(max_step)
+        self._dp_step = _step_function(n)
         self._f = fun(self.t, self._y)
         self._last: tuple[float, float, list[float], list[list[float]]] | None = None  # t, h, y, k
         if first_step_s is None or not first_step_s > 0.0:
@@ -127,14 +130,10 @@ class Dopri5:
             if clipped:
                 t_new = self.t_bound
             h = t_new - t
-            y_new, k = _dp_step(fun, t, y, self._f, h)
+            y_new, k, mean_square = self._dp_step(fun, t, y, self._f, h, self._atol,
+                                                   self._rtol)
             f_new = k[6]
-            rtol = self._rtol
-            error = _rms([h * (_E0 * k1 + _E2 * k3 + _E3 * k4 + _E4 * k5 + _E5 * k6 + _E6 * k7)
-                          / (atol + max(abs(yi), abs(yn)) * rtol)
-                          for yi, yn, atol, k1, k3, k4, k5, k6, k7
-                          in zip(y, y_new, self._atol, k[0], k[2], k[3], k[4], k[5], k[6],
-                                 strict=True)])
+            error = math.sqrt(mean_square)
             if error < 1.0:
                 factor = _MAX_FACTOR if error == 0.0 else min(
                     _MAX_FACTOR, _SAFETY * error ** _ERROR_EXPONENT)
@@ -162,32 +161,45 @@ class Dopri5:
         return DenseStep(t_old, h, y_old, q)
 
 
-(_C2, _C3, _C4, _C5, _C6) = _C[1:6]
-(_A21,), (_A31, _A32), (_A41, _A42, _A43), (_A51, _A52, _A53, _A54), \
-    (_A61, _A62, _A63, _A64, _A65) = _A[1:6]
-_B1, _B2, _B3, _B4, _B5, _B6 = _B
-_E0, _E1, _E2, _E3, _E4, _E5, _E6 = _E
-assert _B2 == 0.0 and _E1 == 0.0   # the second stage enters neither sum
+_StepFunction = Callable[[ListRhs, float, list[float], list[float], float, list[float], float],
+                         tuple[list[float], list[list[float]], float]]
+_STEP_FUNCTIONS: dict[int, _StepFunction] = {}
 
 
-def _dp_step(fun: ListRhs, t: float, y: list[float], f: list[float], h: float
-             ) -> tuple[list[float], list[list[float]]]:
-    """The 5th-order state after one step of ``h`` (s) and the seven stages (the last one
-    the derivative there), written out: a loop over the tableau costs twice as much."""
-    k1 = f
-    k2 = fun(t + _C2 * h, [yi + h * _A21 * a for yi, a in zip(y, k1, strict=True)])
-    k3 = fun(t + _C3 * h, [yi + h * (_A31 * a + _A32 * b)
-                           for yi, a, b in zip(y, k1, k2, strict=True)])
-    k4 = fun(t + _C4 * h, [yi + h * (_A41 * a + _A42 * b + _A43 * c)
-                           for yi, a, b, c in zip(y, k1, k2, k3, strict=True)])
-    k5 = fun(t + _C5 * h, [yi + h * (_A51 * a + _A52 * b + _A53 * c + _A54 * d)
-                           for yi, a, b, c, d in zip(y, k1, k2, k3, k4, strict=True)])
-    k6 = fun(t + _C6 * h, [yi + h * (_A61 * a + _A62 * b + _A63 * c + _A64 * d + _A65 * e)
-                           for yi, a, b, c, d, e in zip(y, k1, k2, k3, k4, k5, strict=True)])
-    y_new = [yi + h * (_B1 * a + _B3 * c + _B4 * d + _B5 * e + _B6 * g)
-             for yi, a, c, d, e, g in zip(y, k1, k3, k4, k5, k6, strict=True)]
-    k7 = fun(t + h, y_new)
-    return y_new, [k1, k2, k3, k4, k5, k6, k7]
+def _step_function(n: int) -> _StepFunction:
+    """``(fun, t, y, f, h, atol, rtol) -> (y_new, stages, mean squared scaled error)`` for
+    ``n`` states, generated with every state and coefficient written out: loops over the
+    tableau and the states cost three times the arithmetic on a four-state plant."""
+    function = _STEP_FUNCTIONS.get(n)
+    if function is None:
+        function = _STEP_FUNCTIONS[n] = compile_generated(_step_source(n), "dp_step")
+    return function
+
+
+def _step_source(n: int) -> str:
+    states = range(n)
+
+    def unpack(names: str, values: str) -> str:
+        return f"    {', '.join(f'{names}{i}' for i in states)}, = {values}"
+
+    def combination(weights: list[float], stage_names: list[str], i: int) -> str:
+        return " + ".join(f"{w!r} * {name}{i}" for w, name in zip(weights, stage_names,
+                                                                  strict=True) if w != 0.0)
+
+    stage = ["a", "b", "c", "d", "e", "g"]
+    lines = ["def dp_step(fun, t, y, f, h, atol, rtol):", unpack("y", "y"), unpack("a", "f"),
+             unpack("tol", "atol")]
+    for s in range(1, 6):
+        point = ", ".join(f"y{i} + h * ({combination(_A[s], stage[:s], i)})" for i in states)
+        lines += [f"    k{s} = fun(t + {_C[s]!r} * h, [{point}])", unpack(stage[s], f"k{s}")]
+    new = ", ".join(f"y{i} + h * ({combination(_B, stage, i)})" for i in states)
+    lines += [f"    y_new = [{new}]", unpack("n", "y_new"), "    k6 = fun(t + h, y_new)",
+              unpack("z", "k6")]
+    # |v| as max(v, -v): generated code sees no builtins but max.
+    terms = [f"(h * ({combination(_E, [*stage, 'z'], i)}) / (tol{i} + rtol * "
+             f"max(y{i}, -y{i}, n{i}, -n{i}))) ** 2" for i in states]
+    lines.append(f"    return y_new, [f, k1, k2, k3, k4, k5, k6], ({' + '.join(terms)}) / {n}")
+    return "\n".join(lines) + "\n"
 
 
 def _rms(values: list[float]) -> float:

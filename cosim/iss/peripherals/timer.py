@@ -137,6 +137,11 @@ class BasicTimer(RegisterDevice):
         self._anchor_count = 0
         self._overflow = None
         self._schedule()
+        if self.bank.values[DIER] & DIER_CC1IE:
+            if self.bank.values[CCR1] == 0:
+                self._on_match(cycle)     # the counter changes to 0 right here
+            else:
+                self._schedule_match(cycle)
 
     def next_match_cycle(self, now_cycles: int) -> int | None:
         """The first cycle after ``now_cycles`` at which the counter changes to CCR1, or
@@ -152,13 +157,19 @@ class BasicTimer(RegisterDevice):
         return tick_start + counts * prescale
 
     def _schedule_match(self, now_cycles: int) -> None:
+        """Schedule the next match if it comes before the next overflow; a later one is
+        planned at that overflow (a match of 0 is the overflow itself). So a match leaves
+        no event for the next period behind, which the next CCR1 write would cancel: a
+        cancelled event stays in the scheduler's heap until its cycle, and an alarm per
+        step would pile up thousands of them a period ahead."""
         if self._match is not None:
             self._match.cancel()
             self._match = None
-        if not self.bank.values[DIER] & DIER_CC1IE:
+        if not self.bank.values[DIER] & DIER_CC1IE or self.bank.values[CCR1] == 0:
             return
         cycle = self.next_match_cycle(now_cycles)
-        if cycle is not None:
+        overflow = self._overflow
+        if cycle is not None and (overflow is None or cycle < overflow.cycle):
             self._match = self._scheduler.schedule(cycle, self._on_match,
                                                    name=f"{self.name} compare")
 
@@ -168,4 +179,3 @@ class BasicTimer(RegisterDevice):
         if self._irq is not None:
             self._irq.pend()
         self._match = None
-        self._schedule_match(cycle)

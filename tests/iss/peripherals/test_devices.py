@@ -102,9 +102,17 @@ def test_compare_match_is_a_one_write_alarm_with_cycle_resolution() -> None:
     assert timer.read(BASE + 0x10, 4, 5_000_100) == 0x2          # CC1IF
     timer.write(BASE + 0x10, 4, 0x2, 5_000_200)                  # W1C
     assert timer.read(BASE + 0x10, 4, 5_000_200) == 0
-    # The next match of the same CCR1 is a whole 2^32-cycle period later.
+    # The next match of the same CCR1 is a whole 2^32-cycle period later: planned at the
+    # wrap, so no event waits in the scheduler for it until then.
     assert scheduler.next_cycle() == 100 + 2**32
     assert timer.read(BASE + 0x0C, 4, 5_000_100 + 2**31) == 5_000_000 + 2**31
+    scheduler.fire_due(100 + 2**32)
+    assert timer.updates == [100 + 2**32]
+    assert scheduler.next_cycle() == 5_000_100 + 2**32
+    # A CCR1 of 0 matches at the wrap itself.
+    timer.write(BASE + 0x18, 4, 0, 200 + 2**32)
+    scheduler.fire_due(100 + 2**33)
+    assert timer.matches == [5_000_100, 100 + 2**33] and pended == [17, 17]
 
 
 def test_compare_is_off_without_its_interrupt_enable_and_above_the_reload() -> None:
