@@ -59,10 +59,8 @@ class DenseStep:
 
     def __call__(self, t_s: float) -> np.ndarray:
         x = (t_s - self._t_old_s) / self._h_s
-        powers = (x, x * x, x * x * x, x * x * x * x)
-        h = self._h_s
-        return np.array([y + h * (q0 * powers[0] + q1 * powers[1] + q2 * powers[2]
-                                  + q3 * powers[3])
+        hx = self._h_s * x
+        return np.array([y + hx * (q0 + x * (q1 + x * (q2 + x * q3)))
                          for y, (q0, q1, q2, q3) in zip(self._y_old, self._q, strict=True)])
 
 
@@ -156,9 +154,7 @@ class Dopri5:
         """The interpolant of the last step."""
         assert self._last is not None, "no step taken yet"
         t_old, h, y_old, k = self._last
-        q = [[sum(kj[i] * p[j] for kj, p in zip(k, _P, strict=True)) for j in range(4)]
-             for i in range(len(y_old))]
-        return DenseStep(t_old, h, y_old, q)
+        return DenseStep(t_old, h, y_old, _interpolant_function(len(y_old))(k))
 
 
 _StepFunction = Callable[[ListRhs, float, list[float], list[float], float, list[float], float],
@@ -173,6 +169,23 @@ def _step_function(n: int) -> _StepFunction:
     function = _STEP_FUNCTIONS.get(n)
     if function is None:
         function = _STEP_FUNCTIONS[n] = compile_generated(_step_source(n), "dp_step")
+    return function
+
+
+_INTERPOLANT_FUNCTIONS: dict[int, Callable[[list[list[float]]], list[list[float]]]] = {}
+
+
+def _interpolant_function(n: int) -> Callable[[list[list[float]]], list[list[float]]]:
+    """``stages -> Q``, the quartic's coefficients per state (``K^T P``), written out."""
+    function = _INTERPOLANT_FUNCTIONS.get(n)
+    if function is None:
+        rows = []
+        for i in range(n):
+            columns = [" + ".join(f"{p[m]!r} * k[{j}][{i}]" for j, p in enumerate(_P)
+                                  if p[m] != 0.0) for m in range(4)]
+            rows.append(f"[{', '.join(columns)}]")
+        source = f"def interpolant(k):\n    return [{', '.join(rows)}]\n"
+        function = _INTERPOLANT_FUNCTIONS[n] = compile_generated(source, "interpolant")
     return function
 
 
