@@ -135,8 +135,8 @@ class PlantRunner:
         """
         values = self._output_values
         if values is None:
-            values = np.asarray(self.plant.output(self.time_s, self.state, self.inputs),
-                                dtype=float).tolist()
+            values = as_float_array(self.plant.output(self.time_s, self.state,
+                                                      self.inputs)).tolist()
             self._output_values = values
         return values
 

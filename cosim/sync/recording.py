@@ -15,8 +15,9 @@ Periodic samples need ``trace_period_s``; each costs one stop of the CPU.
 
 from __future__ import annotations
 
+import operator
 import struct
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -26,7 +27,7 @@ from cosim.iss.peripherals.device import RegisterDevice
 from cosim.iss.peripherals.gpio import GpioPort
 from cosim.iss.system.exception_state import FIRST_EXTERNAL, exception_name
 from cosim.sync.plant_runner import PlantRunner
-from cosim.sync.trace import Channel, ChannelSpec, SignalKind, Trace
+from cosim.sync.trace import Channel, ChannelSpec, RealChannelGroup, SignalKind, Trace
 
 
 class RecordingError(ValueError):
@@ -49,8 +50,12 @@ class Recorder:
         self._devices = devices
         self._runner = runner
         self._plant = plant
-        # (output index, that channel's bound record method): one sample per sync.
-        self._plant_channels: list[tuple[int, Callable[[int, float], None]]] = []
+        self._clock_state = cpu.clock.state  # its ``cycles``: the CPU's cycle count
+        # (output index, channel): one sample per sync, recorded by the group in one call;
+        # _select picks the group's values from all outputs (None: they are all outputs).
+        self._plant_channels: list[tuple[int, Channel]] = []
+        self._plant_group = RealChannelGroup([])
+        self._select: Callable[[list[float]], Sequence[float]] | None = None
         self._irq_channels: dict[int, Channel] = {}
         self._all_irqs = False
         self._sampled: list[_Sampled] = []
@@ -89,15 +94,22 @@ class Recorder:
                                                   self._plant.outputs[index].unit))
         if not self._plant_channels:
             self._runner.on_commit.append(self._record_plant)
-        self._plant_channels.append((index, channel.record))
+        self._plant_channels.append((index, channel))
+        self._plant_group = RealChannelGroup([channel for _, channel in self._plant_channels])
+        indices = [index for index, _ in self._plant_channels]
+        if indices == list(range(len(self._plant.outputs))):
+            self._select = None
+        else:
+            pick = operator.itemgetter(*indices)
+            self._select = (lambda values: (pick(values),)) if len(indices) == 1 else pick
 
     def _record_plant(self, cycle: int) -> None:
         assert self._runner is not None
         if self.paused:
             return
         values = self._runner.output_values()
-        for index, record in self._plant_channels:
-            record(cycle, values[index])
+        select = self._select
+        self._plant_group.record(cycle, values if select is None else select(values))
 
     def _add_pin(self, pin_name: str) -> None:
         port_name, _, pin_text = pin_name.rpartition(".")
@@ -136,8 +148,11 @@ class Recorder:
         return channel
 
     def _observe_exception(self, number: int, entering: bool) -> None:
-        if number in self._irq_channels or self._all_irqs:
-            self._irq_channel(number).record(self._cpu.cycles, int(entering))
+        channel = self._irq_channels.get(number)
+        if channel is None and self._all_irqs:
+            channel = self._irq_channel(number)
+        if channel is not None:
+            channel.record(self._clock_state.cycles, int(entering))
 
     def _add_register(self, register: str) -> None:
         device_name, _, register_name = register.partition(".")

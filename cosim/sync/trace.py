@@ -19,6 +19,7 @@ import re
 import zipfile
 from array import array
 from bisect import bisect_right
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -211,6 +212,39 @@ class _IntegerChannel(Channel):
             self._reject_tick_type(tick)
         self._last_tick = tick
         self._last_value = value  # as given, so a repeat of it is still recognised
+
+
+class RealChannelGroup:
+    """REAL channels that record together, one sample each at the same tick (a plant's
+    outputs at a synchronisation): one call appends to all of them, exactly as a
+    ``record`` call per channel would."""
+
+    __slots__ = ("_channels",)
+
+    def __init__(self, channels: Sequence[Channel]) -> None:
+        for channel in channels:
+            if not isinstance(channel, _RealChannel):
+                raise TypeError(f"{channel!r}: a group holds REAL channels only")
+        self._channels = tuple(channels)
+
+    def __len__(self) -> int:
+        return len(self._channels)
+
+    def record(self, tick: int, values: Sequence[float]) -> None:
+        """Append ``values[i]`` to channel i at ``tick`` (simulation ticks, >= 0, never
+        decreasing); ``values`` has one value per channel."""
+        if len(values) != len(self._channels):
+            raise ValueError(f"{len(values)} values for {len(self._channels)} channels")
+        if type(tick) is not int:
+            for channel, value in zip(self._channels, values, strict=True):
+                channel.record(tick, value)  # which says what is wrong with the tick
+            return
+        for channel, value in zip(self._channels, values, strict=True):
+            if tick < channel._last_tick:
+                channel._reject_tick(tick)
+            channel._values.append(value)
+            channel._ticks.append(tick)
+            channel._last_tick = tick
 
 
 _CHANNEL_CLASSES: dict[SignalKind, type[Channel]] = {

@@ -83,3 +83,29 @@ def test_a_seek_through_the_runner_is_bit_identical_twice() -> None:
     assert {name for _, _, name in first_events} >= {"saturate", "desaturate_high"}
     assert first_events == second_events
     assert np.array(first).tobytes() == np.array(second).tobytes()
+
+
+def test_traced_outputs_in_any_order_and_any_subset_are_the_outputs() -> None:
+    from cosim.iss.board import load_board
+    from cosim.iss.cpu import Cpu
+    from cosim.sync.recording import Recorder
+    from cosim.sync.trace import Trace
+
+    plant = DiskActuator()
+    cpu = Cpu(load_board("hdd-m4f"))
+    runner = PlantRunner(plant, ZohSolver(), CLOCK_HZ, cpu.scheduler, lookahead_cycles=1)
+    trace = Trace(CLOCK_HZ)
+    recorder = Recorder(trace, cpu, {}, runner, plant)
+    recorder.add("plant.current_A")  # one output first, then others out of order
+    runner.set_input(0, 3.3, 100)
+    recorder.add("plant.position_tracks")
+    recorder.add("plant.amplifier_mode")
+    expected: list[list[float]] = []
+    for k in range(1, 60):
+        runner.advance_to(k * MARK_CYCLES)
+        expected.append(runner.output_values())
+    for name, samples in (("current_A", 60), ("position_tracks", 59), ("amplifier_mode", 59)):
+        channel = trace.get(f"plant.{name}")
+        index = plant.index_of_output(name)
+        assert len(channel) == samples
+        assert channel.values().tolist()[-59:] == [row[index] for row in expected]

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.sync.trace import DIGITAL_X, ChannelSpec, SignalKind, Trace
+from cosim.sync.trace import DIGITAL_X, ChannelSpec, RealChannelGroup, SignalKind, Trace
 from cosim.sync.vcd import choose_timescale, identifier_codes, parse_timescale, read_vcd
 
 REAL, DIGITAL, INTEGER = SignalKind.REAL, SignalKind.DIGITAL, SignalKind.INTEGER
@@ -110,6 +110,29 @@ def test_ticks_must_not_decrease() -> None:
     with pytest.raises(TypeError, match="tick must be an int"):
         adc.record(1.5, 2.0)  # type: ignore[arg-type]
     assert len(pin) == 2 and len(adc) == 0  # failed records leave nothing behind
+
+
+def test_a_group_records_as_a_record_per_channel_would() -> None:
+    grouped, single = Trace(tick_hz=1), Trace(tick_hz=1)
+    names = ("plant.a", "plant.b", "plant.c")
+    group = RealChannelGroup([grouped.channel(ChannelSpec(n, REAL)) for n in names])
+    channels = [single.channel(ChannelSpec(n, REAL)) for n in names]
+    for tick, values in ((0, [0.5, 1.0, -2.0]), (3, (0.5, 0.5, 0.5)), (3, [1e-300, 2.0, 3.0])):
+        group.record(tick, values)
+        for channel, value in zip(channels, values, strict=True):
+            channel.record(tick, value)
+    for name in names:
+        assert grouped.get(name).ticks().tolist() == single.get(name).ticks().tolist()
+        assert grouped.get(name).values().tobytes() == single.get(name).values().tobytes()
+    with pytest.raises(ValueError, match="tick 2 is before tick 3"):
+        group.record(2, [0.0, 0.0, 0.0])
+    with pytest.raises(TypeError, match="tick must be an int"):
+        group.record(4.0, [0.0, 0.0, 0.0])  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="2 values for 3 channels"):
+        group.record(5, [0.0, 0.0])
+    with pytest.raises(TypeError, match="REAL channels only"):
+        RealChannelGroup([grouped.channel(ChannelSpec("pin.x", DIGITAL))])
+    assert [len(grouped.get(n)) for n in names] == [3, 3, 3]
 
 
 def test_levels_and_widths_are_checked() -> None:
