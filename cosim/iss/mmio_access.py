@@ -26,6 +26,7 @@ from cosim.iss.timing.clock import CycleClock
 from cosim.iss.timing.cost_model import BlockFlags
 
 Access = tuple[bool, int]  # (is_write, address)
+_IT_BLOCK = int(BlockFlags.IT_BLOCK)  # tested as an int: IntFlag's & runs Python code
 Route = tuple[MmioDevice | None, bool, bool]  # (device, timed read, timed write)
 
 
@@ -161,7 +162,7 @@ class MmioAccesses:
         block = self._clock.current_block()
         if block is None:
             return None
-        in_it_block = bool(block.flags & BlockFlags.IT_BLOCK)
+        in_it_block = bool(int(block.flags) & _IT_BLOCK)
         if stop_after and not in_it_block:
             return None
         start = self._clock.cycles - block.cycles

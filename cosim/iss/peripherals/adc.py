@@ -18,7 +18,7 @@ Registers (offsets from the base):
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -32,9 +32,11 @@ SR_EOC, SR_BUSY, SR_OVR, SR_EOS = 1, 2, 4, 8
 FULL_SCALE = 4095
 
 
-@dataclass(frozen=True)
-class AdcSample:
-    """One conversion: when it sampled, what the input was and what code it gave."""
+class AdcSample(NamedTuple):
+    """One conversion: when it sampled, what the input was and what code it gave.
+
+    A named tuple: one is made per conversion, at a fraction of a frozen dataclass's cost.
+    """
 
     cycle: int
     channel: int

@@ -31,8 +31,8 @@ Registers (offsets from the base):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from fractions import Fraction
+from typing import NamedTuple
 
 from cosim.iss.peripherals.device import IrqLine, RegisterDevice
 from cosim.iss.peripherals.ports import AnalogSource
@@ -46,9 +46,11 @@ CR, SR, TRACK, PES, COUNT, PERIOD, MARKS, STAMP = range(0, 0x20, 4)
 WORD = 0xFFFFFFFF
 
 
-@dataclass(frozen=True)
-class ServoSample:
-    """One latched mark: its cycle, the head position (tracks) and the register values."""
+class ServoSample(NamedTuple):
+    """One latched mark: its cycle, the head position (tracks) and the register values.
+
+    A named tuple: one is made per mark, at a fraction of a frozen dataclass's cost.
+    """
 
     cycle: int
     position_tracks: float
