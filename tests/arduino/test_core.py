@@ -38,6 +38,9 @@ def test_delay_lasts_its_milliseconds_in_exact_cycles(sketch: Callable[[str], Pa
     # late each time, whatever its length.
     assert len(set(excess)) == 1, excess
     assert 0 < excess[0] < 200, excess
+    # With interrupts masked by the caller: as long, and they come back masked.
+    masked = _words(sim, "masked_delay_cycles")[0] - 3 * CYCLES_PER_MS
+    assert 0 < masked < 200 and _words(sim, "masked_after_delay")[0] == 1
 
 
 def test_millis_and_micros_follow_simulated_time(sketch: Callable[[str], Path]) -> None:

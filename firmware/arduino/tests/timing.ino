@@ -8,6 +8,7 @@ static const unsigned long DELAYS_MS[8] = {1, 2, 7, 33, 100, 250, 1000, 70};
 volatile unsigned long delay_cycles[8];
 volatile unsigned long sample_ms[8], sample_us[8], sample_cycles[8];
 volatile unsigned long short_us_cycles, long_us_cycles;
+volatile unsigned long masked_delay_cycles, masked_after_delay;
 volatile unsigned long edges;
 volatile int done;
 volatile int adc_a0, adc_0;
@@ -30,7 +31,16 @@ void setup() {
     sample_us[i] = micros();
     sample_cycles[i] = DWT_CYCCNT;
   }
+  // delay() with interrupts masked: it sleeps with them served, and hands them back masked.
+  noInterrupts();
   unsigned long c0 = DWT_CYCCNT;
+  delay(3);
+  masked_delay_cycles = DWT_CYCCNT - c0;
+  unsigned long primask;
+  __asm volatile ("mrs %0, primask" : "=r" (primask));
+  masked_after_delay = primask;
+  interrupts();
+  c0 = DWT_CYCCNT;
   delayMicroseconds(10);
   short_us_cycles = DWT_CYCCNT - c0;
   c0 = DWT_CYCCNT;
