@@ -39,7 +39,7 @@ class PlantRunner:
     def __init__(self, plant: Any, solver: Any, clock_hz: int, scheduler: CycleScheduler,
                  *, lookahead_cycles: int) -> None:
         self.plant = plant
-        self.solver = solver
+        self.solver = solver  # sets _advance_quiet too
         self.clock_hz = clock_hz
         self._scheduler = scheduler
         self.lookahead_cycles = lookahead_cycles
@@ -82,6 +82,19 @@ class PlantRunner:
         self._event_sinks.setdefault(name, []).append(sink)
         self._levels[name] = self._initial_level(name)
 
+    @property
+    def solver(self) -> Any:
+        """The solver that advances the plant."""
+        return self._solver
+
+    @solver.setter
+    def solver(self, solver: Any) -> None:
+        self._solver = solver
+        # Its shortcut for an interval without events (ZohSolver.advance_quiet): the state
+        # at the end, or None to take ``advance``.
+        self._advance_quiet: Callable[..., np.ndarray | None] | None = getattr(
+            solver, "advance_quiet", None)
+
     # --- advancing ------------------------------------------------------------------
 
     def seconds(self, cycles: int) -> float:
@@ -93,6 +106,13 @@ class PlantRunner:
         if cycles <= self.cycles:
             return
         target_s = cycles / self.clock_hz
+        quiet = self._advance_quiet
+        if quiet is not None and self.time_s < target_s:
+            # No event on the way (the common case): the solver's result in one call.
+            state = quiet(self.plant, self.time_s, self.state, self.inputs, target_s)
+            if state is not None:
+                self.time_s = target_s
+                self.state = state
         while self.time_s < target_s:
             time_s, state, located = self.solver.advance(
                 self.plant, self.time_s, self.state, self.inputs, target_s, stop_at_event=True)

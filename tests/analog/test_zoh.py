@@ -242,3 +242,30 @@ def test_cache_holds_at_most_cache_size_lengths_and_four_matrices_each() -> None
     assert disc.matrices(1e-4)[0] is phi_minus_i
     with pytest.raises(ValueError, match="read-only"):
         gamma[0, 0] = 1.0
+
+
+@pytest.mark.parametrize("resonance_hz", [0.0, 3000.0])
+def test_advance_quiet_gives_advances_bits_or_hands_an_event_back(resonance_hz: float) -> None:
+    from cosim.analog.models.disk_actuator import DiskActuator
+
+    quiet_plant, plant = DiskActuator(resonance_hz=resonance_hz), DiskActuator(
+        resonance_hz=resonance_hz)
+    quiet_solver, solver = ZohSolver(), ZohSolver()
+    x_quiet = x = plant.initial_state()
+    quiet_plant.initial_state()
+    u = np.array([3.3])  # full current: the bridge saturates on the way
+    t_s, handed_back = 0.0, 0
+    for k in range(1, 200):
+        h_s = (3333 + 97 * (k % 3)) / 80e6
+        quiet = quiet_solver.advance_quiet(quiet_plant, t_s, x_quiet, u, t_s + h_s)
+        t_next, x, located = solver.advance(plant, t_s, x, u, t_s + h_s)
+        if quiet is None:
+            handed_back += 1
+            assert located  # only an event makes it give up
+            _, x_quiet, _ = quiet_solver.advance(quiet_plant, t_s, x_quiet, u, t_s + h_s)
+        else:
+            assert not located and t_next == t_s + h_s
+            x_quiet = quiet
+        assert x_quiet.tobytes() == x.tobytes() and quiet_plant.mode == plant.mode
+        t_s = t_next
+    assert handed_back >= 1

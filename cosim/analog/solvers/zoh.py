@@ -96,6 +96,33 @@ class ZohSolver:
         return advance_with_events(plant, t0_s, x0, u, t1_s, stop_at_event, self._segment,
                                    self.max_events)
 
+    def advance_quiet(self, plant: Plant, t0_s: float, x0: np.ndarray, u: np.ndarray,
+                      t1_s: float) -> np.ndarray | None:
+        """The exact state at ``t1_s`` (s) when no event crosses on the way, else None
+        (``advance`` then locates the event). The common case of a synchronisation in one
+        call: the same arithmetic as ``advance``, so the same bits, without its argument
+        checks. For a caller that passes float vectors of the plant's sizes and
+        ``t1_s > t0_s`` (the PlantRunner)."""
+        h_s = t1_s - t0_s
+        disc = self._last
+        if disc is None or plant.linear() is not self._last_form:
+            disc = self.discretisation(plant)
+        specs = plant.events()
+        if not specs:
+            return disc.propagate(x0, u, h_s)
+        scan = self._last_scan if specs is self._last_specs else self._affine_scan(plant, specs)
+        if scan is None:
+            return None
+        samples = self._sample_count(disc, h_s)
+        if samples == 1:  # as in _segment: the one sample is propagate's end state
+            x_end = disc.propagate(x0, u, h_s)
+            rows = [x_end.tolist()]
+        else:
+            states = disc.states_along(x0, u, h_s, samples)
+            x_end = states[-1]
+            rows = states.tolist()
+        return None if scan(x0.tolist(), rows, u.tolist()) else x_end
+
     def _sample_count(self, disc: ZohDiscretisation, h_s: float) -> int:
         rate_per_s = disc.fastest_rate_per_s
         if not math.isfinite(rate_per_s):
