@@ -8,10 +8,8 @@ returns, semihosting, sleep and faults. See DESIGN.md, "Cycle clock" and "Unicor
 
 from __future__ import annotations
 
-import enum
 import sys
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 from unicorn import (
@@ -46,6 +44,7 @@ from cosim.iss.memory_map import MemoryMap
 from cosim.iss.mmio_access import MmioAccesses
 from cosim.iss.raw_callbacks import RawCallbacks
 from cosim.iss.register_batch import CoreRegister, RegisterBatch
+from cosim.iss.run_outcome import Pause, Replay, RunResult, StopKind
 from cosim.iss.scheduler import CycleScheduler
 from cosim.iss.semihosting import SEMIHOSTING_BKPT_IMMEDIATE, Semihosting
 from cosim.iss.system.exception_state import Exc
@@ -65,45 +64,6 @@ _HINTS_AS_NOPS = (0xBF10, 0xBF40)  # YIELD, SEV: come as invalid instructions
 REGISTER_NAMES = (*(f"r{i}" for i in range(13)), "sp", "lr", "pc", "xpsr")
 _REGISTER_IDS = (*(arm.UC_ARM_REG_R0 + i for i in range(13)), arm.UC_ARM_REG_SP,
                  arm.UC_ARM_REG_LR, arm.UC_ARM_REG_PC, arm.UC_ARM_REG_XPSR)
-
-
-class StopKind(enum.Enum):
-    """Why :meth:`Cpu.run` returned."""
-
-    EXIT = "exit"  # the firmware exited through semihosting
-    CYCLE_LIMIT = "cycle_limit"  # the requested cycle count was reached
-    IDLE = "idle"  # asleep with nothing scheduled that could wake it
-    BREAKPOINT = "breakpoint"  # before the instruction at a breakpoint
-    WATCHPOINT = "watchpoint"  # after an access to a watched range
-    INTERRUPTED = "interrupted"  # request_stop() from another thread
-    HALTED = "halted"  # halt_at(): a simulated instant was reached
-    STEPPED = "stepped"  # step() executed one instruction (or entered a handler)
-
-
-@dataclass(frozen=True)
-class RunResult:
-    """The outcome of a run: counts are totals since reset."""
-
-    stop: StopKind
-    exit_code: int | None
-    cycles: int
-    instructions: int
-    sim_time_s: float
-
-
-class _Replay(enum.Enum):
-    NOW = "resume at once to replay a peripheral access"
-
-
-class _Pause(enum.Enum):
-    MMIO = "system register access"
-    SVC = "svc"
-    BKPT = "bkpt"
-    EXC_RETURN = "exception return"
-    FAULT = "fault"
-    SLEEP = "wfe"
-    BREAKPOINT = "breakpoint"
-    WATCHPOINT = "watchpoint"
 
 
 class Cpu:
@@ -158,7 +118,7 @@ class Cpu:
         self._reset_registers = RegisterBatch(self.uc, [
             arm.UC_ARM_REG_PRIMASK, arm.UC_ARM_REG_BASEPRI, arm.UC_ARM_REG_FAULTMASK,
             arm.UC_ARM_REG_MSP, arm.UC_ARM_REG_PSP, arm.UC_ARM_REG_LR, arm.UC_ARM_REG_PC])
-        self._pause: _Pause | None = None
+        self._pause: Pause | None = None
         self._running_exact = False  # the current run has an `until` or a count
         self._wfi_at: dict[int, bool] = {}  # whether a WFI is at an address (code_changed clears)
         self._fault: FaultInfo | None = None
@@ -248,11 +208,11 @@ class Cpu:
         self._debug_stop = StopKind.HALTED
 
     def _on_breakpoint(self, _address: int) -> None:
-        self._pause = _Pause.BREAKPOINT
+        self._pause = Pause.BREAKPOINT
 
     def _on_watch(self, hit: WatchHit) -> None:
         self.watch_hit = hit
-        self._pause = _Pause.WATCHPOINT
+        self._pause = Pause.WATCHPOINT
 
     def _request_reset(self) -> None:
         self._reset_requested = True
@@ -314,12 +274,14 @@ class Cpu:
 
         Raises :class:`CpuFault` for a fault the firmware does not handle.
         """
+        clock_state, scheduler = self.clock.state, self.scheduler
         while True:
-            now = self.clock.cycles
-            self.scheduler.fire_due(now)
-            stop = self._take_debug_stop()
-            if stop is not None:
-                return self._result(stop, None)
+            now = clock_state.cycles
+            scheduler.fire_due(now)
+            if self._debug_stop is not None or self._external_stop:
+                stop = self._take_debug_stop()
+                if stop is not None:
+                    return self._result(stop, None)
             if self._reset_requested:
                 self._reset_requested = False
                 self.resets += 1
@@ -328,9 +290,9 @@ class Cpu:
             self._take_exceptions()
             if until_cycles is not None and now >= until_cycles:
                 return self._result(StopKind.CYCLE_LIMIT, None)
-            next_event = self.scheduler.next_cycle()
-            targets = [c for c in (until_cycles, next_event) if c is not None]
-            target = min(targets) if targets else None
+            target = scheduler.next_cycle()
+            if until_cycles is not None and (target is None or until_cycles < target):
+                target = until_cycles
             if self.sleeping:
                 if target is None:
                     return self._result(StopKind.IDLE, None)
@@ -399,7 +361,7 @@ class Cpu:
                     cost = engine.tail_chain(0, number, self._deferred_return)
                     self._deferred_return = None
                 else:
-                    cost = engine.enter(number, self.pc)
+                    cost = engine.enter(number, self._pc.get())
             except StackingError as error:
                 raise self._stacking_fault(error, self.pc) from None
             self.clock.add_cycles(cost)
@@ -425,10 +387,10 @@ class Cpu:
     def _execute(self, target: int | None, count: int = 0) -> int | None:
         """Run towards ``target`` (or ``count`` instructions); returns an exit code when
         the firmware exits."""
-        pc = self.pc
+        pc = self._pc.get()
         while True:
             outcome = self._emulate(target, pc, count)
-            if outcome is not _Replay.NOW:
+            if outcome is not Replay.NOW:
                 return outcome
             # A stop-and-replay of a peripheral access: nothing ran and no time passed, so
             # resume at once rather than through the run loop. A breakpoint on the access
@@ -437,7 +399,7 @@ class Cpu:
             if self.debug is not None:
                 self.debug.skip_breakpoint_at = pc
 
-    def _emulate(self, target: int | None, pc: int, count: int = 0) -> int | _Replay | None:
+    def _emulate(self, target: int | None, pc: int, count: int = 0) -> int | Replay | None:
         """One emu_start from ``pc`` to ``target``, then act on why it stopped."""
         clock = self.clock
         clock.set_deadline(target)
@@ -457,8 +419,9 @@ class Cpu:
             self.callbacks.raise_error()
         except UcError as raised:
             error = raised
-        reason = clock.take_stop_reason()
-        pc = self.pc
+        # Read as an enum only when set: the conversion costs more than the stop's test.
+        reason = clock.take_stop_reason() if clock.state.stop_reason else StopReason.NONE
+        pc = self._pc.get()
         pause = self._pause
         if reason is StopReason.REQUESTED and pause is None and error is None:
             # Stopped before a block, as another thread asked. A planned exact stop lies
@@ -470,30 +433,30 @@ class Cpu:
             return None
         if pause is None and error is None and reason is not StopReason.NONE:
             return self._on_clock_stop(reason, pc, target)
-        if pause is _Pause.FAULT or (error is not None and pause is None):
+        if pause is Pause.FAULT or (error is not None and pause is None):
             fault = self._fault or FaultInfo(FaultKind.CLOCK, pc, detail=f"Unicorn: {error}")
             self._escalate(fault)
             return None
-        if pause is _Pause.EXC_RETURN:
+        if pause is Pause.EXC_RETURN:
             self._exception_return(pc | 1)
             return None
         last_block = clock.current_block()
         self._resume_block = clock.settle(pc, False)
-        if pause is _Pause.MMIO:
+        if pause is Pause.MMIO:
             self._start_replay(pc)
             if self._until == self._no_until:
-                return _Replay.NOW
-        elif pause is _Pause.SVC:
+                return Replay.NOW
+        elif pause is Pause.SVC:
             self._supervisor_call()
-        elif pause is _Pause.BKPT:
+        elif pause is Pause.BKPT:
             return self._breakpoint(pc)
-        elif pause is _Pause.SLEEP:
+        elif pause is Pause.SLEEP:
             self.sleeping = self.engine.state.highest_pending() is None
-        elif pause is _Pause.BREAKPOINT:
+        elif pause is Pause.BREAKPOINT:
             self._debug_stop = StopKind.BREAKPOINT
             if self.debug is not None:
                 self.debug.skip_breakpoint_at = pc  # resuming executes it
-        elif pause is _Pause.WATCHPOINT:
+        elif pause is Pause.WATCHPOINT:
             # GDB reports a watchpoint after the access: replay just that instruction.
             assert self.debug is not None
             self.debug.watch_suspended = True
@@ -646,26 +609,26 @@ class Cpu:
     def _on_interrupt(self, number: int) -> None:
         pc = self._pc.get()
         if number == 2:
-            self._pause = _Pause.SVC
+            self._pause = Pause.SVC
         elif number == 7:
-            self._pause = _Pause.BKPT
+            self._pause = Pause.BKPT
         elif number == 8 or is_exc_return(pc):
             if self._return_in_hook(pc):
                 return
-            self._pause = _Pause.EXC_RETURN
+            self._pause = Pause.EXC_RETURN
         elif number == 1:
             self._fault = FaultInfo(FaultKind.UNDEFINED_INSTRUCTION, pc)
-            self._pause = _Pause.FAULT
+            self._pause = Pause.FAULT
         elif number == 4:
             # Unmapped data accesses arrive through the memory hook, so a data abort here
             # is an alignment fault: any unaligned access on ARMv6-M, LDM/STRD on ARMv7-M.
             self._fault = FaultInfo(FaultKind.UNALIGNED_ACCESS, pc,
                                     detail="alignment fault raised by the core")
-            self._pause = _Pause.FAULT
+            self._pause = Pause.FAULT
         else:
             self._fault = FaultInfo(FaultKind.UNMAPPED_FETCH, pc,
                                     detail=f"Unicorn interrupt {number}")
-            self._pause = _Pause.FAULT
+            self._pause = Pause.FAULT
         self.uc.emu_stop()
 
     def _return_in_hook(self, exc_return: int) -> bool:
@@ -683,14 +646,14 @@ class Cpu:
         pc = self._pc.get()
         previous = int.from_bytes(uc.mem_read(pc - 2, 2), "little") if pc >= 2 else 0
         if previous == WFE:
-            self._pause = _Pause.SLEEP
+            self._pause = Pause.SLEEP
         elif previous in _HINTS_AS_NOPS:
-            self._pause = _Pause.SLEEP if self.engine.state.pending else None
+            self._pause = Pause.SLEEP if self.engine.state.pending else None
             if self._pause is None:
                 return True
         else:
             self._fault = FaultInfo(FaultKind.UNDEFINED_INSTRUCTION, pc)
-            self._pause = _Pause.FAULT
+            self._pause = Pause.FAULT
         return False
 
     def _on_bad_memory(self, uc: Uc, access: int, address: int, _size: int, _value: int,
@@ -698,7 +661,7 @@ class Cpu:
         pc = self._pc.get()
         if access == UC_MEM_FETCH_UNMAPPED and is_exc_return(address):
             self._pc.set(address)
-            self._pause = _Pause.EXC_RETURN
+            self._pause = Pause.EXC_RETURN
             return False
         if access == UC_MEM_FETCH_UNMAPPED:
             block = self.clock.current_block()
@@ -713,13 +676,13 @@ class Cpu:
         else:
             kind, detail = FaultKind.UNMAPPED_READ, ""
         self._fault = FaultInfo(kind, pc, address, detail)
-        self._pause = _Pause.FAULT
+        self._pause = Pause.FAULT
         return False
 
     def _stop_run(self, fault: FaultInfo | None) -> None:
         """End the current run from a callback: to replay an access, or for a fault."""
         self._fault = fault
-        self._pause = _Pause.MMIO if fault is None else _Pause.FAULT
+        self._pause = Pause.MMIO if fault is None else Pause.FAULT
         self.uc.emu_stop()
 
 

@@ -162,6 +162,8 @@ class ExceptionEngine:
                  costs: ExceptionCosts, *, native: bool = True) -> None:
         self._uc = uc
         self._board = board
+        self._valid_returns = frozenset(
+            VALID_EXC_RETURNS + (VALID_FP_EXC_RETURNS if board.has_fpu else ()))
         self.state = state
         self.scb = scb
         self.costs = costs
@@ -238,6 +240,8 @@ class ExceptionEngine:
 
     def pending_but_masked(self) -> bool:
         """An enabled exception is pending but the execution priority holds it off."""
+        if not self.state.pending:
+            return False  # the common case, as in preempting
         return self.state.highest_pending() is not None and self.preempting() is None
 
     def vector(self, number: int) -> int:
@@ -339,12 +343,13 @@ class ExceptionEngine:
 
     def validate_return(self, exc_return: int) -> None:
         """Raise InvalidExcReturn unless ``exc_return`` is allowed here."""
-        allowed = VALID_EXC_RETURNS + (VALID_FP_EXC_RETURNS if self._board.has_fpu else ())
-        if exc_return not in allowed or not self.state.active:
+        if exc_return not in self._valid_returns or not self.state.active:
             raise InvalidExcReturn(exc_return)
 
     def tail_chain_candidate(self, returning: int) -> int | None:
         """The exception that would tail-chain if ``returning`` finished now."""
+        if not self.state.pending:
+            return None  # nothing could chain: the common return
         active = self.state.active
         self.state.active = [n for n in active if n != returning]
         try:

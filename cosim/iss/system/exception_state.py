@@ -119,6 +119,10 @@ class ExceptionState:
 
     def highest_pending(self) -> int | None:
         """The enabled pending exception that would be taken first, or None."""
+        pending = self.pending
+        if len(pending) == 1:  # the usual case: it is the one, if it may be taken
+            for number in pending:
+                return number if self.is_enabled(number) else None
         best: tuple[int, int, int] | None = None
         for number in self.pending:
             if not self.is_enabled(number):
