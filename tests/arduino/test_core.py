@@ -43,6 +43,17 @@ def test_delay_lasts_its_milliseconds_in_exact_cycles(sketch: Callable[[str], Pa
     assert 0 < masked < 200 and _words(sim, "masked_after_delay")[0] == 1
 
 
+def test_the_alarm_restarts_a_sleep_it_interrupts_inside_its_window(
+        sketch: Callable[[str], Path]) -> None:
+    # Between the flag load and the WFI (ldr, cbnz, wfi: 6 bytes) the handler sends the
+    # return address back to the load; after the WFI it leaves it alone.
+    sim = _timing_run(sketch)
+    start, end = _words(sim, "window_start")[0], _words(sim, "window_end")[0]
+    assert end - start == 6
+    assert _words(sim, "window_pc_inside")[0] == start
+    assert _words(sim, "window_pc_after")[0] == end
+
+
 def test_millis_and_micros_follow_simulated_time(sketch: Callable[[str], Path]) -> None:
     sim = _timing_run(sketch)
     ms = np.array(_words(sim, "sample_ms", 8), dtype=np.int64)

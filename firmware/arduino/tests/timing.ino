@@ -9,6 +9,23 @@ volatile unsigned long delay_cycles[8];
 volatile unsigned long sample_ms[8], sample_us[8], sample_cycles[8];
 volatile unsigned long short_us_cycles, long_us_cycles;
 volatile unsigned long masked_delay_cycles, masked_after_delay;
+volatile unsigned long window_start, window_end, window_pc_inside, window_pc_after;
+
+// The alarm handler's restart of the sleep window, called on a made-up exception frame.
+extern "C" void arduino_alarm_interrupt(uint32_t *frame);
+extern "C" const char arduino_alarm_window[], arduino_alarm_window_end[];
+
+static void check_alarm_window() {
+  uint32_t frame[8] = {0, 0, 0, 0, 0, 0, 0, 0x01000000u};
+  window_start = (unsigned long)arduino_alarm_window;
+  window_end = (unsigned long)arduino_alarm_window_end;
+  frame[6] = window_start + 4u;        // interrupted at the WFI, its flag load done
+  arduino_alarm_interrupt(frame);
+  window_pc_inside = frame[6];
+  frame[6] = window_end;               // woken from the WFI: it loads the flag again anyway
+  arduino_alarm_interrupt(frame);
+  window_pc_after = frame[6];
+}
 volatile unsigned long edges;
 volatile int done;
 volatile int adc_a0, adc_0;
@@ -58,6 +75,7 @@ void setup() {
   analogWrite(5, 64);         // PWM0 ch1: fast PWM, 65/256
   digitalWrite(6, HIGH);      // PWM0 ch2: a level, duty 1
 
+  check_alarm_window();
   Serial.println("timing done");
   Serial.print("int=");
   Serial.println(-42);
