@@ -405,7 +405,8 @@ class Cpu:
         clock.set_deadline(target)
         until, self._until = self._until, self._no_until
         start_pc, resume_block = pc, self._resume_block
-        clock.prepare_resume(pc, resume_block, until)
+        if resume_block is not None:  # (prepare_resume has nothing to do without one)
+            clock.prepare_resume(pc, resume_block, until)
         self._resume_block = None
         if until != self._no_until:
             self.uc.ctl_remove_cache(until, until + 2)

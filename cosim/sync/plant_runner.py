@@ -177,7 +177,8 @@ class PlantRunner:
         self.inputs[index] = value
         self.state = as_float_array(self.plant.on_inputs(self.time_s, self.state, self.inputs))
         self._output_values = None
-        self.schedule_lookahead(cycles)
+        if self._event_sinks or self._lookahead is not None:  # else nothing to look for
+            self.schedule_lookahead(cycles)
 
     # --- looking ahead for observable events -------------------------------------------
 
