@@ -58,3 +58,26 @@ def test_starts_at_the_step_it_is_given() -> None:
     assert solver.h_abs == 1e-4
     solver.step()
     assert solver.t == 1e-4             # small enough: accepted as given
+
+
+def test_a_restart_from_an_earlier_time_integrates_as_a_fresh_solver() -> None:
+    # The step-size hint carries over only forwards in time: after a reset to t = 0 the
+    # same solver gives the bits a new one gives.
+    from cosim.analog.models.stepper_motor import StepperMotor
+    from cosim.analog.solvers import AdaptiveSolver
+
+    plant = StepperMotor()
+
+    def drive(solver: AdaptiveSolver) -> list[float]:
+        x, t_s, u = plant.initial_state(), 0.0, np.zeros(4)
+        for k, row in enumerate([(1, 0, 1, 0), (0, 1, 1, 0), (0, 1, 0, 1), (1, 0, 0, 1)] * 2):
+            u = np.array(row, dtype=float)
+            x = plant.on_inputs(t_s, x, u)
+            end_s = 0.005 * (k + 1)
+            while t_s < end_s:
+                t_s, x, _events = solver.advance(plant, t_s, x, u, end_s)
+        return x.tolist()
+
+    reused = AdaptiveSolver("DOPRI5")
+    first = drive(reused)
+    assert drive(reused) == first == drive(AdaptiveSolver("DOPRI5"))

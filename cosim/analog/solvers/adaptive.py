@@ -151,8 +151,10 @@ class AdaptiveSolver:
         self.max_events = max_events
         self.continue_between_calls = continue_between_calls
         self._chain: _Chain | None = None
-        # DOPRI5: (plant, step size in s) where the last integration ended.
-        self._step_hint: tuple[Plant, float] | None = None
+        # DOPRI5: (plant, step size in s, time in s) where the last integration ended. A
+        # start earlier than that time (a reset, a look-ahead undone) takes no hint, so a
+        # run after a reset integrates as a fresh one does.
+        self._step_hint: tuple[Plant, float, float] | None = None
 
     def tolerances(self, plant: Plant) -> tuple[float, Tolerance]:
         """(rtol, atol) used for ``plant``: the solver's own, else the plant's, else the
@@ -183,7 +185,8 @@ class AdaptiveSolver:
         g = scanner.values(t_a_s, x_a) if scanner is not None else []
         if self.method == "DOPRI5":
             hint = self._step_hint
-            first_step_s = hint[1] if hint is not None and hint[0] is plant else None
+            first_step_s = hint[1] if hint is not None and hint[0] is plant \
+                and t_a_s >= hint[2] else None
             dopri = Dopri5(_list_rhs(plant, u), t_a_s, x_a, t1_s, rtol=rtol, atol=atol,
                            max_step=self.max_step_s, first_step_s=first_step_s)
             return _Chain(plant, u, plant.snapshot(), dopri, scanner, t_a_s, x_a.copy(), g)
@@ -229,7 +232,7 @@ class AdaptiveSolver:
 
     def _remember_step(self, chain: _Chain) -> None:
         if isinstance(chain.solver, Dopri5):
-            self._step_hint = (chain.plant, chain.solver.h_abs)
+            self._step_hint = (chain.plant, chain.solver.h_abs, chain.t_s)
 
     def _first_event(self, chain: _Chain, t_b_s: float, x_b: np.ndarray
                      ) -> tuple[float, np.ndarray, EventSpec] | None:
