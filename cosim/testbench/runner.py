@@ -24,7 +24,9 @@ from cosim.testbench.schema import AssertionSpec, Testbench
 
 ProgressCallback = Callable[[str, float], None]  # (variant, fraction done 0..1)
 RunDriver = Callable[[Simulation, int], RunResult]  # runs the simulation to a cycle
-_PROGRESS_SLICES = 200
+# Enough for the 30-character progress bar (and the sweep's deadline check): every slice
+# end stops the CPU at its exact cycle, which at 200 slices cost ~6 % of a 20 ms disk seek.
+PROGRESS_SLICES = 50
 
 
 @dataclass(frozen=True)
@@ -105,7 +107,7 @@ def run_in_slices(progress: ProgressCallback | None, variant: str) -> RunDriver:
     """
 
     def drive(sim: Simulation, end_cycles: int) -> RunResult:
-        step = max(1, end_cycles // _PROGRESS_SLICES)
+        step = max(1, end_cycles // PROGRESS_SLICES)
         while True:
             result = sim.run(until_cycles=min(end_cycles, sim.cycles + step), sync_plant=False)
             done = result.stop is not StopKind.CYCLE_LIMIT or sim.cycles >= end_cycles

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from cosim.testbench import load_testbench, run_testbench, run_variant
-from cosim.testbench.runner import run_in_slices
+from cosim.testbench.runner import PROGRESS_SLICES, run_in_slices
 
 ROOT = Path(__file__).resolve().parents[2]
 BENCH = ROOT / "testbenches" / "control_loop_rlc.toml"
@@ -69,7 +69,7 @@ def test_slices_and_progress_change_nothing(short_run, tmp_path: Path) -> None: 
     seen: list[float] = []
     watched = run_variant(bench, driver=run_in_slices(lambda _v, done: seen.append(done),
                                                       "default"))
-    assert len(seen) == 200 and seen[-1] == 1.0
+    assert len(seen) == PROGRESS_SLICES and seen[-1] == 1.0
     expected = unbroken.trace.write_npz(tmp_path / "unbroken.npz").read_bytes()
     for run in (short_run, watched):
         assert run.trace.write_npz(tmp_path / "sliced.npz").read_bytes() == expected
