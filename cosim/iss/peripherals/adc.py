@@ -66,6 +66,7 @@ class Adc(RegisterDevice):
         self._sequence: list[int] = []
         self._held: tuple[int, int, float] | None = None  # (cycle, channel, volts)
         self._pending: ScheduledEvent | None = None
+        self._eoc_name = f"{name} EOC"  # formatted once, not at every conversion
         super().__init__(name, base)
 
     def _build_bank(self) -> RegisterBank:
@@ -136,7 +137,7 @@ class Adc(RegisterDevice):
         volts = self.sources[channel].sample_V(now_cycles)
         self._held = (now_cycles, channel, volts)
         self._pending = self._scheduler.schedule(now_cycles + self.conversion_cycles,
-                                                 self._complete, name=f"{self.name} EOC")
+                                                 self._complete, name=self._eoc_name)
 
     def quantize(self, volts: float) -> int:
         """The 12-bit code for an input voltage (with offset and noise), clamped."""
