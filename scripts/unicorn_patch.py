@@ -14,6 +14,13 @@ translated code does neither. The changes:
 2. At each block's start, an inline test of the exit-request counter; the helper runs
    only when an exit was requested.
 3. ``uc_cosim_patch_level()``, exported, so cosim can tell this build from the stock one.
+4. An inline cycle clock (``uc_cosim_set_clock``): translated code charges each block its
+   cost itself, from an entry of cosim's cost table that the block's own cell points to,
+   and calls cosim's C hook only when the entry does not match, a deadline falls in the
+   block, or something asks for attention. The stock way, a block hook called from every
+   block, costs about as much as the block itself on short blocks. The state and entry
+   layouts arrive as byte offsets (``struct uc_cosim_clock``), filled in by
+   ``cc_inline_attach`` in cosim/iss/timing/_cycleclock.c.
 
 Only the Arm target is built. Every change asserts that the text it replaces is there
 exactly once, so a new Unicorn release fails loudly here rather than half-patched.
@@ -26,7 +33,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-PATCH_LEVEL = 1
+PATCH_LEVEL = 2
 
 _SLOW_PATH_EXIT = '''
 /* cosim: an exit requested during a slow-path access (an MMIO callback's emu_stop, an
@@ -159,6 +166,235 @@ def _export_patch_level(uc_c: Path) -> None:
                   _PATCH_LEVEL_FUNCTION.format(level=PATCH_LEVEL) + _UC_VERSION)
 
 
+_CLOCK_STRUCT = """\
+/* cosim: an inline cycle clock (scripts/unicorn_patch.py). Offsets are in bytes, into
+   the clock's state and into one block-cost entry; see cosim's _cycleclock.c. */
+struct uc_cosim_clock {
+    void *state;
+    void *(*new_cell)(void *state);
+    void (*slow)(void *uc, uint64_t address, uint32_t size, void *cell);
+    uint32_t cycles, instructions, deadline, attention, stop_requested;
+    uint32_t block_address, block_size, fallthrough, pending_penalty;
+    uint32_t entry_address, entry_size, entry_instructions, entry_cycles;
+    uint32_t entry_flags, entry_taken_penalty, cond_branch_flag;
+};
+
+"""
+
+_CLOCK_API = """\
+/* cosim: attach (clock not NULL) or detach the inline cycle clock; translated code is
+   dropped, so every block is translated again with or without it. */
+UNICORN_EXPORT
+uc_err uc_cosim_set_clock(uc_engine *uc, const struct uc_cosim_clock *clock)
+{
+    UC_INIT(uc);
+    free(uc->cosim_clock);
+    uc->cosim_clock = NULL;
+    if (clock != NULL) {
+        struct uc_cosim_clock *copy = malloc(sizeof(*copy));
+        if (copy == NULL) {
+            restore_jit_state(uc);
+            return UC_ERR_NOMEM;
+        }
+        *copy = *clock;
+        uc->cosim_register_helper(uc, (void *)copy->slow);
+        uc->cosim_clock = copy;
+    }
+    uc->tb_flush(uc);
+    restore_jit_state(uc);
+    return UC_ERR_OK;
+}
+
+"""
+
+_REGISTER_HELPER = """\
+/* cosim: make the inline clock's slow call known to TCG, as the inline hooks are. */
+void uc_cosim_register_helper(uc_engine *uc, void *func)
+{
+    TCGHelperInfo *info = g_malloc(sizeof(TCGHelperInfo));
+    info->func = func;
+    info->name = g_strdup("cosim_clock_slow");
+    info->flags = 0;
+    info->sizemask = dh_sizemask(void, 0) | dh_sizemask(ptr, 1) | dh_sizemask(i64, 2)
+                     | dh_sizemask(i32, 3) | dh_sizemask(ptr, 4);
+    g_hash_table_insert(uc->tcg_ctx->helper_table, func, info);
+    g_hash_table_insert(uc->tcg_ctx->custom_helper_infos, func, info);
+}
+
+"""
+
+_GEN_CLOCK = """\
+/* cosim: the inline cycle clock at a block's start. The fast path computes everything,
+   then one branch: commit, or call the slow hook with the state untouched. The block's
+   size is known only once it is translated: the ops that carry it are patched then.
+   new_cell never returns NULL (cosim falls back to a shared cell). */
+static void cosim_gen_clock(TCGContext *s, struct uc_struct *uc, uint64_t pc,
+                            const TranslatorOps *ops, DisasContextBase *db,
+                            CPUState *cpu, TCGOp **size_ops, TCGOp **end_op)
+{
+    struct uc_cosim_clock *c = uc->cosim_clock;
+    void *cell = c->new_cell(c->state);
+    TCGLabel *slow = gen_new_label(s);
+    TCGLabel *done = gen_new_label(s);
+    TCGv_ptr state = tcg_const_ptr(s, c->state);
+    TCGv_ptr cellp = tcg_const_ptr(s, cell);
+    TCGv_ptr entry = tcg_temp_local_new_ptr(s);
+    TCGv_i64 cycles = tcg_temp_local_new_i64(s);
+    TCGv_i32 bad = tcg_temp_new_i32(s);
+    TCGv_i32 t = tcg_temp_new_i32(s);
+    TCGv_i32 u = tcg_temp_new_i32(s);
+    TCGv_i32 k;
+    TCGv_i64 w = tcg_temp_new_i64(s);
+    TCGv_i64 v = tcg_temp_new_i64(s);
+
+    {
+        tcg_gen_ld_ptr(s, entry, cellp, 0);
+        tcg_gen_ld_i32(s, bad, state, c->attention);
+        tcg_gen_ld_i32(s, t, state, c->stop_requested);
+        tcg_gen_or_i32(s, bad, bad, t);
+        tcg_gen_ld_i32(s, t, entry, c->entry_address);
+        tcg_gen_setcondi_i32(s, TCG_COND_NE, t, t, (int32_t)pc);
+        tcg_gen_or_i32(s, bad, bad, t);
+        tcg_gen_ld16u_i32(s, t, entry, c->entry_size);
+        k = tcg_const_i32(s, 0);
+        size_ops[0] = tcg_last_op(s);
+        tcg_gen_setcond_i32(s, TCG_COND_NE, t, t, k);
+        tcg_temp_free_i32(s, k);
+        tcg_gen_or_i32(s, bad, bad, t);
+        /* A taken branch at the end of the block before: its penalty, unless we fell
+           through to here. */
+        tcg_gen_ld_i32(s, t, state, c->fallthrough);
+        tcg_gen_ld_i32(s, u, state, c->pending_penalty);
+        k = tcg_const_i32(s, 0);
+        {
+            TCGv_i32 here = tcg_const_i32(s, (int32_t)pc);
+            tcg_gen_movcond_i32(s, TCG_COND_EQ, u, t, here, k, u);
+            tcg_temp_free_i32(s, here);
+        }
+        tcg_temp_free_i32(s, k);
+        tcg_gen_ld_i64(s, cycles, state, c->cycles);
+        tcg_gen_extu_i32_i64(s, w, u);
+        tcg_gen_add_i64(s, cycles, cycles, w);
+        tcg_gen_ld32u_i64(s, w, entry, c->entry_cycles);
+        tcg_gen_add_i64(s, cycles, cycles, w);
+        tcg_gen_ld_i64(s, v, state, c->deadline);
+        tcg_gen_setcond_i64(s, TCG_COND_GTU, w, cycles, v);
+        tcg_gen_extrl_i64_i32(s, t, w);
+        tcg_gen_or_i32(s, bad, bad, t);
+        tcg_gen_brcondi_i32(s, TCG_COND_NE, bad, 0, slow);
+
+        /* Commit: a new TCG basic block, where only the local temps survive. */
+        tcg_temp_free_ptr(s, state);
+        state = tcg_const_ptr(s, c->state);
+        tcg_gen_st_i64(s, cycles, state, c->cycles);
+        tcg_gen_ld_i64(s, v, state, c->instructions);
+        tcg_gen_ld16u_i64(s, w, entry, c->entry_instructions);
+        tcg_gen_add_i64(s, v, v, w);
+        tcg_gen_st_i64(s, v, state, c->instructions);
+        k = tcg_const_i32(s, (int32_t)pc);
+        tcg_gen_st_i32(s, k, state, c->block_address);
+        tcg_temp_free_i32(s, k);
+        k = tcg_const_i32(s, 0);
+        size_ops[1] = tcg_last_op(s);
+        tcg_gen_st_i32(s, k, state, c->block_size);
+        tcg_temp_free_i32(s, k);
+        k = tcg_const_i32(s, 0);
+        *end_op = tcg_last_op(s);
+        tcg_gen_st_i32(s, k, state, c->fallthrough);
+        tcg_temp_free_i32(s, k);
+        tcg_gen_ld16u_i32(s, t, entry, c->entry_flags);
+        tcg_gen_andi_i32(s, t, t, c->cond_branch_flag);
+        tcg_gen_ld16u_i32(s, u, entry, c->entry_taken_penalty);
+        k = tcg_const_i32(s, 0);
+        tcg_gen_movcond_i32(s, TCG_COND_NE, u, t, k, u, k);
+        tcg_temp_free_i32(s, k);
+        tcg_gen_st_i32(s, u, state, c->pending_penalty);
+        tcg_gen_br(s, done);
+    }
+
+    gen_set_label(s, slow);
+    ops->pc_sync(db, cpu); /* the hook may stop the CPU here */
+    {
+        TCGv_ptr tuc = tcg_const_ptr(s, uc);
+        TCGv_i64 tpc = tcg_const_i64(s, pc);
+        TCGv_i32 tsize = tcg_const_i32(s, 0);
+        TCGv_ptr tcell;
+        TCGTemp *args[4];
+        size_ops[2] = tcg_last_op(s);
+        tcell = tcg_const_ptr(s, cell);
+        args[0] = tcgv_ptr_temp(s, tuc);
+        args[1] = tcgv_i64_temp(s, tpc);
+        args[2] = tcgv_i32_temp(s, tsize);
+        args[3] = tcgv_ptr_temp(s, tcell);
+        tcg_gen_callN(s, (void *)c->slow, NULL, 4, args);
+        tcg_temp_free_ptr(s, tcell);
+        tcg_temp_free_i32(s, tsize);
+        tcg_temp_free_i64(s, tpc);
+        tcg_temp_free_ptr(s, tuc);
+    }
+    gen_set_label(s, done);
+
+    tcg_temp_free_i64(s, v);
+    tcg_temp_free_i64(s, w);
+    tcg_temp_free_i32(s, u);
+    tcg_temp_free_i32(s, t);
+    tcg_temp_free_i32(s, bad);
+    tcg_temp_free_i64(s, cycles);
+    tcg_temp_free_ptr(s, entry);
+    tcg_temp_free_ptr(s, cellp);
+    tcg_temp_free_ptr(s, state);
+}
+
+"""
+
+
+def _inline_clock(source: Path) -> None:
+    """Change 4."""
+    _replace_once(source / "include/uc_priv.h", "struct uc_struct {\n",
+                  _CLOCK_STRUCT + "struct uc_struct {\n")
+    _replace_once(source / "include/uc_priv.h", "    bool skip_sync_pc_on_exit;\n};\n",
+                  "    bool skip_sync_pc_on_exit;\n"
+                  "    struct uc_cosim_clock *cosim_clock; /* cosim: NULL unless attached */\n"
+                  "    void (*cosim_register_helper)(struct uc_struct *uc, void *func);\n};\n")
+    _replace_once(source / "uc.c", "UNICORN_EXPORT\nuc_err uc_close(",
+                  _CLOCK_API + "UNICORN_EXPORT\nuc_err uc_close(")
+    _replace_once(source / "uc.c", "uc_err uc_close(uc_engine *uc)\n{\n    int i;\n"
+                  "    MemoryRegion *mr;\n",
+                  "uc_err uc_close(uc_engine *uc)\n{\n    int i;\n    MemoryRegion *mr;\n\n"
+                  "    free(uc->cosim_clock);\n    uc->cosim_clock = NULL;\n")
+    _replace_once(source / "qemu/tcg/tcg.c", "static void uc_free_inline_hook_info(void *p)\n",
+                  _REGISTER_HELPER + "static void uc_free_inline_hook_info(void *p)\n")
+    _replace_once(source / "qemu/include/tcg/tcg.h",
+                  "void uc_del_inline_hook(uc_engine *uc, struct hook *hk);\n",
+                  "void uc_del_inline_hook(uc_engine *uc, struct hook *hk);\n"
+                  "void uc_cosim_register_helper(uc_engine *uc, void *func);\n")
+    _replace_once(source / "qemu/accel/tcg/translate-all.c",
+                  "    uc->add_inline_hook = uc_add_inline_hook;\n",
+                  "    uc->add_inline_hook = uc_add_inline_hook;\n"
+                  "    uc->cosim_register_helper = uc_cosim_register_helper;\n")
+    translator = source / "qemu/accel/tcg/translator.c"
+    _replace_once(translator, "void translator_loop(", _GEN_CLOCK + "void translator_loop(")
+    _replace_once(translator, "    bool block_hook = false;\n",
+                  "    bool block_hook = false;\n"
+                  "    TCGOp *cosim_size_ops[3] = {NULL, NULL, NULL};\n"
+                  "    TCGOp *cosim_end_op = NULL;\n")
+    block_hook_call = ("        gen_uc_tracecode(tcg_ctx, 0xf8f8f8f8, UC_HOOK_BLOCK_IDX, uc, "
+                       "db->pc_first);\n    }\n")
+    _replace_once(translator, block_hook_call,
+                  block_hook_call +
+                  "    if (uc->cosim_clock != NULL) {\n"
+                  "        cosim_gen_clock(tcg_ctx, uc, db->pc_first, ops, db, cpu,\n"
+                  "                        cosim_size_ops, &cosim_end_op);\n    }\n")
+    _replace_once(translator, "    hooked_regions_check(uc, db->tb->pc, db->tb->size);\n",
+                  "    hooked_regions_check(uc, db->tb->pc, db->tb->size);\n"
+                  "    if (cosim_end_op != NULL) {\n"
+                  "        for (int i = 0; i < 3; i++) {\n"
+                  "            cosim_size_ops[i]->args[1] = (TCGArg)(int32_t)db->tb->size;\n"
+                  "        }\n"
+                  "        cosim_end_op->args[1] = (TCGArg)(int32_t)(db->tb->pc + db->tb->size);\n"
+                  "    }\n")
+
+
 def _arm_only(cmake_lists: Path) -> None:
     text = cmake_lists.read_text()
     marker = 'set(UNICORN_ARCH "'
@@ -174,6 +410,7 @@ def apply(source: Path) -> None:
     _check_on_slow_path(source / "qemu/accel/tcg/cputlb.c")
     _inline_block_start_check(source / "qemu/include/exec/gen-icount.h")
     _export_patch_level(source / "uc.c")
+    _inline_clock(source)
     _arm_only(source / "CMakeLists.txt")
 
 

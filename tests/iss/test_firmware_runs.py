@@ -112,6 +112,24 @@ def test_native_and_python_clocks_give_identical_counts(run_firmware: RunFirmwar
     assert native.output == python.output
 
 
+@pytest.mark.parametrize("program", [*PARITY_PROGRAMS, "tests/exceptions", "tests/fpu"])
+def test_inline_clock_and_block_hook_give_identical_counts(
+        monkeypatch: pytest.MonkeyPatch, run_firmware: RunFirmware, program: str) -> None:
+    # The inline clock (translated code charging blocks itself, on the rebuilt Unicorn)
+    # against the native block hook: same cycles, instructions, output and registers.
+    from cosim.iss.timing import clock
+
+    inline = run_firmware("generic-m4f", program, clock_kind="native")
+    monkeypatch.setenv(clock.INLINE_CLOCK_ENV_VAR, "0")
+    hook = run_firmware("generic-m4f", program, clock_kind="native")
+    if not inline.cpu.clock.inline:
+        pytest.skip("this Unicorn build has no inline clock (scripts/build_unicorn.py)")
+    assert not hook.cpu.clock.inline
+    assert inline.result == hook.result
+    assert inline.output == hook.output
+    assert inline.cpu.registers() == hook.cpu.registers()
+
+
 @pytest.mark.parametrize("program", ["tests/exceptions", "tests/exc_frames", "tests/fpu"])
 def test_native_and_python_helpers_stack_identical_frames(run_firmware: RunFirmware,
                                                           program: str) -> None:

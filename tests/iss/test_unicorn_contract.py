@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import os
 import struct
+import sys
+from pathlib import Path
 
 import pytest
 from unicorn import UC_ARCH_ARM, UC_MODE_THUMB, Uc
@@ -25,7 +27,10 @@ END = CODE + len(PROGRAM)
 def test_setup_installed_unicorn_with_cosims_changes() -> None:
     if os.environ.get("COSIM_STOCK_UNICORN") == "1":
         pytest.skip("COSIM_STOCK_UNICORN=1 keeps the stock wheel")
-    assert unicorn_patch_level() >= 1
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "scripts"))
+    from unicorn_patch import PATCH_LEVEL
+
+    assert unicorn_patch_level() == PATCH_LEVEL
 
 
 def test_a_stop_in_an_mmio_callback_leaves_at_the_access_which_reruns_on_resume() -> None:

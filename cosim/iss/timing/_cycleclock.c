@@ -16,9 +16,17 @@
  * when the table grows, so the hot path only indexes the slot it already computed.
  * Counting has a hook of its own (cc_block_hook_profiled); the caller installs it in
  * place of cc_block_hook while profiling, so a run without profiling pays nothing.
+ *
+ * Inline mode (cc_inline_attach, on a Unicorn rebuilt by scripts/unicorn_patch.py): the
+ * translated code runs cc_block_hook's fast path itself, reading the block's entry
+ * through a cell that the block owns, and calls cc_block_hook_cell for everything else,
+ * which runs the slow path and points the cell at the block's entry. Entries never move
+ * under a cell: a grown table's old array stays allocated, zeroed (so every cell into it
+ * mismatches and refreshes), until cc_release.
  */
 #include <stdint.h>
 #include <stdlib.h>
+#include <stddef.h>
 #include <string.h>
 
 #define STOP_NONE 0u
@@ -75,7 +83,31 @@ typedef struct {
     block_profile *profile; /* NULL unless profiling; same capacity as table */
     uint32_t pending_slot;  /* slot of the block charged last: owner of pending_penalty */
     uint32_t reserved2;
+    void *retired;          /* grown-out tables, zeroed, kept for the cells (inline mode) */
+    void *cells;            /* the cells' chunks (inline mode) */
 } clock_state;
+
+/* A translated block's pointer to its entry (inline mode). */
+typedef struct {
+    block_entry *entry;
+    clock_state *state;
+} clock_cell;
+
+#define CELLS_PER_CHUNK 1024u
+typedef struct cell_chunk {
+    struct cell_chunk *next;
+    uint32_t used;
+    clock_cell cells[CELLS_PER_CHUNK];
+} cell_chunk;
+
+typedef struct retired_table {
+    struct retired_table *next;
+    block_entry *table;
+} retired_table;
+
+/* Matches no block (size 0): a fresh cell points here, so its first run takes the slow
+   path, which points it at the real entry. */
+static block_entry no_entry = {0xFFFFFFFFu, 0, 0, 0, 0, 0};
 
 static inline uint32_t slot_of(uint32_t address, uint32_t size, uint32_t mask)
 {
@@ -113,7 +145,21 @@ __attribute__((noinline)) static int table_grow(clock_state *s)
                 pending_slot = j;
         }
     }
-    free(s->table);
+    if (s->table && s->cells) {
+        /* Cells point into the old array: keep it, zeroed, so they all refresh. */
+        retired_table *r = malloc(sizeof(retired_table));
+        if (!r) {
+            free(table);
+            free(profile);
+            return -1;
+        }
+        memset(s->table, 0, (size_t)old_capacity * sizeof(block_entry));
+        r->table = s->table;
+        r->next = s->retired;
+        s->retired = r;
+    } else {
+        free(s->table);
+    }
     s->table = table;
     s->table_mask = capacity - 1;
     if (profile) {
@@ -361,8 +407,125 @@ void cc_profile_disable(clock_state *s)
 void cc_release(clock_state *s)
 {
     cc_profile_disable(s);
+    while (s->retired) {
+        retired_table *r = s->retired;
+        s->retired = r->next;
+        free(r->table);
+        free(r);
+    }
+    while (s->cells) {
+        cell_chunk *c = s->cells;
+        s->cells = c->next;
+        free(c);
+    }
     free(s->table);
     s->table = NULL;
     s->table_mask = 0;
     s->table_used = 0;
+}
+
+/* --- inline mode ---------------------------------------------------------------------- */
+
+/* Layout description for Unicorn's inline clock (struct uc_cosim_clock in
+   scripts/unicorn_patch.py): offsets in bytes. */
+typedef struct {
+    void *state;
+    void *(*new_cell)(void *state);
+    void (*slow)(void *uc, uint64_t address, uint32_t size, void *cell);
+    uint32_t cycles, instructions, deadline, attention, stop_requested;
+    uint32_t block_address, block_size, fallthrough, pending_penalty;
+    uint32_t entry_address, entry_size, entry_instructions, entry_cycles;
+    uint32_t entry_flags, entry_taken_penalty, cond_branch_flag;
+} inline_clock;
+
+typedef int (*set_clock_fn)(void *uc, const inline_clock *clock);
+
+/* A new cell for a block being translated; never NULL (out of memory, all such blocks
+   share one cell, which stays correct: it mismatches and refreshes). */
+static void *new_cell(void *state)
+{
+    static clock_cell shared = {&no_entry, NULL};
+    clock_state *s = (clock_state *)state;
+    cell_chunk *chunk = s->cells;
+    if (!chunk || chunk->used == CELLS_PER_CHUNK) {
+        chunk = malloc(sizeof(cell_chunk));
+        if (!chunk) {
+            shared.state = s;
+            shared.entry = &no_entry;
+            return &shared;
+        }
+        chunk->used = 0;
+        chunk->next = s->cells;
+        s->cells = chunk;
+    }
+    clock_cell *c = &chunk->cells[chunk->used++];
+    c->entry = &no_entry;
+    c->state = s;
+    return c;
+}
+
+/* The entry holding (address, size), or NULL; never calls the cost model. */
+static block_entry *find_entry(clock_state *s, uint32_t address, uint32_t size)
+{
+    if (!s->table)
+        return NULL;
+    uint32_t j = slot_of(address, size, s->table_mask);
+    while (s->table[j].size != 0) {
+        if (s->table[j].address == address && s->table[j].size == size)
+            return &s->table[j];
+        j = (j + 1) & s->table_mask;
+    }
+    return NULL;
+}
+
+/* Translated code's slow call: everything cc_block_hook's slow path does, then the cell
+   learns where its block's entry is now. */
+void cc_block_hook_cell(void *uc, uint64_t address, uint32_t size, void *cell)
+{
+    clock_cell *c = (clock_cell *)cell;
+    block_hook_slow(uc, (uint32_t)address, size, c->state);
+    block_entry *e = find_entry(c->state, (uint32_t)address, size);
+    c->entry = e ? e : &no_entry;
+}
+
+/* Attach the inline clock through the rebuilt Unicorn's uc_cosim_set_clock. */
+int cc_inline_attach(void *uc, clock_state *s, void *set_clock)
+{
+    inline_clock desc = {
+        .state = s,
+        .new_cell = new_cell,
+        .slow = cc_block_hook_cell,
+        .cycles = offsetof(clock_state, cycles),
+        .instructions = offsetof(clock_state, instructions),
+        .deadline = offsetof(clock_state, deadline_cycles),
+        .attention = offsetof(clock_state, attention),
+        .stop_requested = offsetof(clock_state, stop_requested),
+        .block_address = offsetof(clock_state, block_address),
+        .block_size = offsetof(clock_state, block_size),
+        .fallthrough = offsetof(clock_state, fallthrough_address),
+        .pending_penalty = offsetof(clock_state, pending_penalty),
+        .entry_address = offsetof(block_entry, address),
+        .entry_size = offsetof(block_entry, size),
+        .entry_instructions = offsetof(block_entry, instructions),
+        .entry_cycles = offsetof(block_entry, cycles),
+        .entry_flags = offsetof(block_entry, flags),
+        .entry_taken_penalty = offsetof(block_entry, taken_penalty),
+        .cond_branch_flag = FLAG_COND_BRANCH_END,
+    };
+    /* Cells may exist only with retired tables kept: mark inline mode before any. */
+    if (!s->cells) {
+        cell_chunk *chunk = malloc(sizeof(cell_chunk));
+        if (!chunk)
+            return -1;
+        chunk->used = 0;
+        chunk->next = NULL;
+        s->cells = chunk;
+    }
+    return ((set_clock_fn)set_clock)(uc, &desc);
+}
+
+/* Detach: translated code goes back to calling the block hook. */
+int cc_inline_detach(void *uc, void *set_clock)
+{
+    return ((set_clock_fn)set_clock)(uc, NULL);
 }

@@ -4,7 +4,9 @@ Two implementations share one state record (:class:`ClockState`) and one block-c
 so they give identical counts by construction:
 
 * the native one, a C block hook loaded with ctypes (``_cycleclock.c``), keeps Python off
-  the per-block path;
+  the per-block path. On a Unicorn rebuilt with cosim's changes (patch level 2,
+  scripts/unicorn_patch.py) translated code runs the hook's fast path inline and calls
+  the hook only for the rest (the inline clock); ``COSIM_INLINE_CLOCK=0`` keeps the hook;
 * the Python one runs the same logic in a Python block hook, about 100x slower. It is
   chosen when the native library is missing, or forced with ``COSIM_CLOCK=python``.
 
@@ -29,9 +31,17 @@ from unicorn import UC_HOOK_BLOCK, Uc
 from unicorn.unicorn_py3.unicorn import uclib
 
 from cosim.iss.timing.cost_model import BlockCost, BlockFlags, CostModel
-from cosim.iss.unicorn_calls import add_native_hook, address_of, native_helper
+from cosim.iss.unicorn_calls import (
+    add_native_hook,
+    address_of,
+    engine_handle,
+    native_helper,
+    unicorn_patch_level,
+)
 
 CLOCK_ENV_VAR = "COSIM_CLOCK"
+INLINE_CLOCK_ENV_VAR = "COSIM_INLINE_CLOCK"
+_INLINE_CLOCK_PATCH_LEVEL = 2
 _NO_DEADLINE = (1 << 64) - 1
 
 
@@ -70,6 +80,8 @@ class ClockState(ctypes.Structure):
         ("profile", ctypes.c_void_p),
         ("pending_slot", ctypes.c_uint32),
         ("reserved2", ctypes.c_uint32),
+        ("retired", ctypes.c_void_p),
+        ("cells", ctypes.c_void_p),
     )
 
 
@@ -222,6 +234,7 @@ class CycleClock:
         # Tails costed in context, by (address, size): the block they were split from.
         self._seeded: dict[tuple[int, int], tuple[int, int]] = {}
         self._hook_handle: int | ctypes.c_size_t | None = None
+        self.inline = False  # translated code charges blocks itself (the inline clock)
         # Cycles charged outside translated code, by cause (reset with the counters).
         self.exception_cycles = 0
         self.sleep_cycles = 0
@@ -240,27 +253,67 @@ class CycleClock:
         if self._library is not None:
             self.state.emu_stop = address_of(uclib.uc_emu_stop)
             self.state.miss = ctypes.cast(self._miss_callback, ctypes.c_void_p).value
-            self._hook_handle = self._add_native_hook(self._library.cc_block_hook)
+            if not self._attach_inline():
+                self._hook_handle = self._add_native_hook(self._library.cc_block_hook)
         else:
             self._hook_handle = self._uc.hook_add(UC_HOOK_BLOCK, self._on_block_python)
+
+    def _attach_inline(self) -> bool:
+        """Switch to the inline clock where the Unicorn build offers it; whether it did."""
+        assert self._library is not None
+        if (os.environ.get(INLINE_CLOCK_ENV_VAR, "1") == "0"
+                or unicorn_patch_level() < _INLINE_CLOCK_PATCH_LEVEL):
+            return False
+        status = self._library.cc_inline_attach(
+            engine_handle(self._uc), ctypes.byref(self.state),
+            ctypes.c_void_p(address_of(uclib.uc_cosim_set_clock)))
+        if status != 0:
+            raise RuntimeError(f"the inline cycle clock could not attach (status {status})")
+        self.inline = True
+        return True
+
+    def _detach_inline(self) -> None:
+        assert self._library is not None and self.inline
+        status = self._library.cc_inline_detach(
+            engine_handle(self._uc), ctypes.c_void_p(address_of(uclib.uc_cosim_set_clock)))
+        if status != 0:
+            raise RuntimeError(f"the inline cycle clock could not detach (status {status})")
+        self.inline = False
 
     def _add_native_hook(self, function: Any) -> ctypes.c_size_t:
         return add_native_hook(self._uc, UC_HOOK_BLOCK, function, self.state, "clock")
 
     def _swap_native_hook(self, function: Any) -> None:
-        """Replace the native hook by ``function`` (between runs). The new one goes in
-        before the old one goes, so translated code never lacks a block hook."""
-        assert self._library is not None and self._hook_handle is not None
+        """Replace the native hook (or the inline clock) by ``function`` (between runs).
+        The new one goes in before the old one goes, so translated code never lacks a
+        block hook; detaching the inline clock drops all translated code."""
+        assert self._library is not None
         handle = self._add_native_hook(function)
-        uclib.uc_hook_del(self._uc._uch, self._hook_handle)
+        if self.inline:
+            self._detach_inline()
+        else:
+            assert self._hook_handle is not None
+            uclib.uc_hook_del(self._uc._uch, self._hook_handle)
         self._hook_handle = handle
 
+    def _restore_plain_clock(self) -> None:
+        """Back from the profiled hook to the inline clock, or to the plain hook."""
+        assert self._library is not None and self._hook_handle is not None
+        if self._attach_inline():
+            uclib.uc_hook_del(self._uc._uch, self._hook_handle)
+            self._hook_handle = None
+        else:
+            self._swap_native_hook(self._library.cc_block_hook)
+
     def close(self) -> None:
-        """Remove the hook and free the native table."""
-        if self._hook_handle is None:
+        """Remove the hook (or the inline clock) and free the native table."""
+        if self._hook_handle is None and not self.inline:
             return
         if self._library is not None:
-            uclib.uc_hook_del(self._uc._uch, self._hook_handle)
+            if self.inline:
+                self._detach_inline()
+            else:
+                uclib.uc_hook_del(self._uc._uch, self._hook_handle)
             self._library.cc_release(ctypes.byref(self.state))
             self.state.profile = None
         else:
@@ -482,7 +535,7 @@ class CycleClock:
     def disable_profiling(self) -> None:
         """Stop counting and drop the counts (call between runs)."""
         if self._library is not None and self.profiling:
-            self._swap_native_hook(self._library.cc_block_hook)
+            self._restore_plain_clock()
             self._library.cc_profile_disable(ctypes.byref(self.state))
         self.profiling = False
         self._clear_profile()
