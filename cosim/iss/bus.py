@@ -26,7 +26,8 @@ class MmioDevice(Protocol):
         ...
 
     def is_timed(self, address: int, is_write: bool) -> bool:
-        """True when the access needs the exact instant (stop-and-replay)."""
+        """True when the access needs the exact instant (stop-and-replay); fixed once
+        attached, like ``decodes`` (the CPU's MMIO path keeps the answer per address)."""
         ...
 
     def read(self, address: int, size_bytes: int, now_cycles: int) -> int:
