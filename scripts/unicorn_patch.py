@@ -15,11 +15,11 @@ translated code does neither. The changes:
    only when an exit was requested.
 3. ``uc_cosim_patch_level()``, exported, so cosim can tell this build from the stock one.
 4. An inline cycle clock (``uc_cosim_set_clock``): translated code charges each block its
-   cost itself, from an entry of cosim's cost table that the block's own cell points to,
-   and calls cosim's C hook only when the entry does not match, a deadline falls in the
-   block, or something asks for attention. The stock way, a block hook called from every
-   block, costs about as much as the block itself on short blocks. The state and entry
-   layouts arrive as byte offsets (``struct uc_cosim_clock``), filled in by
+   cost itself, from the entry of cosim's cost table that the block's own cell points to,
+   and calls cosim's C hook only when the cell points nowhere yet, a deadline falls in
+   the block, or something asks for attention. The stock way, a block hook called from
+   every block, costs about as much as the block itself on short blocks. The state and
+   entry layouts arrive as byte offsets (``struct uc_cosim_clock``), filled in by
    ``cc_inline_attach`` in cosim/iss/timing/_cycleclock.c.
 
 Only the Arm target is built. Every change asserts that the text it replaces is there
@@ -33,7 +33,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-PATCH_LEVEL = 2
+PATCH_LEVEL = 3
 
 _SLOW_PATH_EXIT = '''
 /* cosim: an exit requested during a slow-path access (an MMIO callback's emu_stop, an
@@ -174,9 +174,9 @@ struct uc_cosim_clock {
     void *(*new_cell)(void *state);
     void (*slow)(void *uc, uint64_t address, uint32_t size, void *cell);
     uint32_t cycles, instructions, deadline, attention, stop_requested;
-    uint32_t block_address, block_size, fallthrough, pending_penalty;
-    uint32_t entry_address, entry_size, entry_instructions, entry_cycles;
-    uint32_t entry_flags, entry_taken_penalty, cond_branch_flag;
+    uint32_t block_address, fallthrough, pending_penalty; /* block_size follows address */
+    uint32_t entry_instructions, entry_cycles, entry_taken_penalty, entry_flags;
+    uint32_t no_entry_flag; /* set in the entry a cell points to until the slow call */
 };
 
 """
@@ -224,22 +224,24 @@ void uc_cosim_register_helper(uc_engine *uc, void *func)
 """
 
 _GEN_CLOCK = """\
-/* cosim: the inline cycle clock at a block's start. The fast path computes everything,
-   then one branch: commit, or call the slow hook with the state untouched. The block's
-   size is known only once it is translated: the ops that carry it are patched then.
-   new_cell never returns NULL (cosim falls back to a shared cell). */
+/* cosim: the inline cycle clock at a block's start: cosim's block hook fast path, with
+   one branch to the slow call (a cell not yet pointing at its block's entry, attention,
+   a stop request, a deadline inside the block), which finds the state untouched. cosim resets
+   every cell whenever entries move, so a cell's entry always belongs to its block. The
+   block's size is known only once it is translated: the ops that carry it are patched
+   then (ops[0]: address | size << 32, ops[1]: address + size, ops[2]: size). */
 static void cosim_gen_clock(TCGContext *s, struct uc_struct *uc, uint64_t pc,
                             const TranslatorOps *ops, DisasContextBase *db,
-                            CPUState *cpu, TCGOp **size_ops, TCGOp **end_op)
+                            CPUState *cpu, TCGOp **patch)
 {
     struct uc_cosim_clock *c = uc->cosim_clock;
     void *cell = c->new_cell(c->state);
     TCGLabel *slow = gen_new_label(s);
     TCGLabel *done = gen_new_label(s);
-    TCGv_ptr state = tcg_const_ptr(s, c->state);
     TCGv_ptr cellp = tcg_const_ptr(s, cell);
     TCGv_ptr entry = tcg_temp_local_new_ptr(s);
     TCGv_i64 cycles = tcg_temp_local_new_i64(s);
+    TCGv_ptr state;
     TCGv_i32 bad = tcg_temp_new_i32(s);
     TCGv_i32 t = tcg_temp_new_i32(s);
     TCGv_i32 u = tcg_temp_new_i32(s);
@@ -247,70 +249,58 @@ static void cosim_gen_clock(TCGContext *s, struct uc_struct *uc, uint64_t pc,
     TCGv_i64 w = tcg_temp_new_i64(s);
     TCGv_i64 v = tcg_temp_new_i64(s);
 
+    tcg_gen_ld_ptr(s, entry, cellp, 0);
+    state = tcg_const_ptr(s, c->state);
+    tcg_gen_ld_i32(s, bad, state, c->attention);
+    tcg_gen_ld_i32(s, t, state, c->stop_requested);
+    tcg_gen_or_i32(s, bad, bad, t);
+    tcg_gen_ld16u_i32(s, t, entry, c->entry_flags);
+    tcg_gen_andi_i32(s, t, t, c->no_entry_flag);
+    tcg_gen_or_i32(s, bad, bad, t);
+    /* A taken branch at the end of the block before: its penalty, unless we fell
+       through to here. */
+    tcg_gen_ld_i32(s, t, state, c->fallthrough);
+    tcg_gen_ld_i32(s, u, state, c->pending_penalty);
+    k = tcg_const_i32(s, 0);
     {
-        tcg_gen_ld_ptr(s, entry, cellp, 0);
-        tcg_gen_ld_i32(s, bad, state, c->attention);
-        tcg_gen_ld_i32(s, t, state, c->stop_requested);
-        tcg_gen_or_i32(s, bad, bad, t);
-        tcg_gen_ld_i32(s, t, entry, c->entry_address);
-        tcg_gen_setcondi_i32(s, TCG_COND_NE, t, t, (int32_t)pc);
-        tcg_gen_or_i32(s, bad, bad, t);
-        tcg_gen_ld16u_i32(s, t, entry, c->entry_size);
-        k = tcg_const_i32(s, 0);
-        size_ops[0] = tcg_last_op(s);
-        tcg_gen_setcond_i32(s, TCG_COND_NE, t, t, k);
-        tcg_temp_free_i32(s, k);
-        tcg_gen_or_i32(s, bad, bad, t);
-        /* A taken branch at the end of the block before: its penalty, unless we fell
-           through to here. */
-        tcg_gen_ld_i32(s, t, state, c->fallthrough);
-        tcg_gen_ld_i32(s, u, state, c->pending_penalty);
-        k = tcg_const_i32(s, 0);
-        {
-            TCGv_i32 here = tcg_const_i32(s, (int32_t)pc);
-            tcg_gen_movcond_i32(s, TCG_COND_EQ, u, t, here, k, u);
-            tcg_temp_free_i32(s, here);
-        }
-        tcg_temp_free_i32(s, k);
-        tcg_gen_ld_i64(s, cycles, state, c->cycles);
-        tcg_gen_extu_i32_i64(s, w, u);
-        tcg_gen_add_i64(s, cycles, cycles, w);
-        tcg_gen_ld32u_i64(s, w, entry, c->entry_cycles);
-        tcg_gen_add_i64(s, cycles, cycles, w);
-        tcg_gen_ld_i64(s, v, state, c->deadline);
-        tcg_gen_setcond_i64(s, TCG_COND_GTU, w, cycles, v);
-        tcg_gen_extrl_i64_i32(s, t, w);
-        tcg_gen_or_i32(s, bad, bad, t);
-        tcg_gen_brcondi_i32(s, TCG_COND_NE, bad, 0, slow);
-
-        /* Commit: a new TCG basic block, where only the local temps survive. */
-        tcg_temp_free_ptr(s, state);
-        state = tcg_const_ptr(s, c->state);
-        tcg_gen_st_i64(s, cycles, state, c->cycles);
-        tcg_gen_ld_i64(s, v, state, c->instructions);
-        tcg_gen_ld16u_i64(s, w, entry, c->entry_instructions);
-        tcg_gen_add_i64(s, v, v, w);
-        tcg_gen_st_i64(s, v, state, c->instructions);
-        k = tcg_const_i32(s, (int32_t)pc);
-        tcg_gen_st_i32(s, k, state, c->block_address);
-        tcg_temp_free_i32(s, k);
-        k = tcg_const_i32(s, 0);
-        size_ops[1] = tcg_last_op(s);
-        tcg_gen_st_i32(s, k, state, c->block_size);
-        tcg_temp_free_i32(s, k);
-        k = tcg_const_i32(s, 0);
-        *end_op = tcg_last_op(s);
-        tcg_gen_st_i32(s, k, state, c->fallthrough);
-        tcg_temp_free_i32(s, k);
-        tcg_gen_ld16u_i32(s, t, entry, c->entry_flags);
-        tcg_gen_andi_i32(s, t, t, c->cond_branch_flag);
-        tcg_gen_ld16u_i32(s, u, entry, c->entry_taken_penalty);
-        k = tcg_const_i32(s, 0);
-        tcg_gen_movcond_i32(s, TCG_COND_NE, u, t, k, u, k);
-        tcg_temp_free_i32(s, k);
-        tcg_gen_st_i32(s, u, state, c->pending_penalty);
-        tcg_gen_br(s, done);
+        TCGv_i32 here = tcg_const_i32(s, (int32_t)pc);
+        tcg_gen_movcond_i32(s, TCG_COND_EQ, u, t, here, k, u);
+        tcg_temp_free_i32(s, here);
     }
+    tcg_temp_free_i32(s, k);
+    tcg_gen_ld_i64(s, cycles, state, c->cycles);
+    tcg_gen_extu_i32_i64(s, w, u);
+    tcg_gen_add_i64(s, cycles, cycles, w);
+    tcg_gen_ld32u_i64(s, w, entry, c->entry_cycles);
+    tcg_gen_add_i64(s, cycles, cycles, w);
+    tcg_gen_ld_i64(s, v, state, c->deadline);
+    tcg_gen_setcond_i64(s, TCG_COND_GTU, w, cycles, v);
+    tcg_gen_extrl_i64_i32(s, t, w);
+    tcg_gen_or_i32(s, bad, bad, t);
+    tcg_gen_brcondi_i32(s, TCG_COND_NE, bad, 0, slow);
+    tcg_temp_free_ptr(s, state);
+
+    /* Commit: a new TCG basic block, where only the local temps survive. */
+    state = tcg_const_ptr(s, c->state);
+    tcg_gen_st_i64(s, cycles, state, c->cycles);
+    tcg_gen_ld_i64(s, v, state, c->instructions);
+    tcg_gen_ld16u_i64(s, w, entry, c->entry_instructions);
+    tcg_gen_add_i64(s, v, v, w);
+    tcg_gen_st_i64(s, v, state, c->instructions);
+    {
+        TCGv_i64 where = tcg_const_i64(s, 0); /* block_address and block_size */
+        patch[0] = tcg_last_op(s);
+        tcg_gen_st_i64(s, where, state, c->block_address);
+        tcg_temp_free_i64(s, where);
+    }
+    k = tcg_const_i32(s, 0);
+    patch[1] = tcg_last_op(s);
+    tcg_gen_st_i32(s, k, state, c->fallthrough);
+    tcg_temp_free_i32(s, k);
+    tcg_gen_ld16u_i32(s, u, entry, c->entry_taken_penalty);
+    tcg_gen_st_i32(s, u, state, c->pending_penalty);
+    tcg_temp_free_ptr(s, state);
+    tcg_gen_br(s, done);
 
     gen_set_label(s, slow);
     ops->pc_sync(db, cpu); /* the hook may stop the CPU here */
@@ -320,7 +310,7 @@ static void cosim_gen_clock(TCGContext *s, struct uc_struct *uc, uint64_t pc,
         TCGv_i32 tsize = tcg_const_i32(s, 0);
         TCGv_ptr tcell;
         TCGTemp *args[4];
-        size_ops[2] = tcg_last_op(s);
+        patch[2] = tcg_last_op(s);
         tcell = tcg_const_ptr(s, cell);
         args[0] = tcgv_ptr_temp(s, tuc);
         args[1] = tcgv_i64_temp(s, tpc);
@@ -342,7 +332,6 @@ static void cosim_gen_clock(TCGContext *s, struct uc_struct *uc, uint64_t pc,
     tcg_temp_free_i64(s, cycles);
     tcg_temp_free_ptr(s, entry);
     tcg_temp_free_ptr(s, cellp);
-    tcg_temp_free_ptr(s, state);
 }
 
 """
@@ -376,22 +365,21 @@ def _inline_clock(source: Path) -> None:
     _replace_once(translator, "void translator_loop(", _GEN_CLOCK + "void translator_loop(")
     _replace_once(translator, "    bool block_hook = false;\n",
                   "    bool block_hook = false;\n"
-                  "    TCGOp *cosim_size_ops[3] = {NULL, NULL, NULL};\n"
-                  "    TCGOp *cosim_end_op = NULL;\n")
+                  "    TCGOp *cosim_patch[3] = {NULL, NULL, NULL};\n")
     block_hook_call = ("        gen_uc_tracecode(tcg_ctx, 0xf8f8f8f8, UC_HOOK_BLOCK_IDX, uc, "
                        "db->pc_first);\n    }\n")
     _replace_once(translator, block_hook_call,
                   block_hook_call +
                   "    if (uc->cosim_clock != NULL) {\n"
-                  "        cosim_gen_clock(tcg_ctx, uc, db->pc_first, ops, db, cpu,\n"
-                  "                        cosim_size_ops, &cosim_end_op);\n    }\n")
+                  "        cosim_gen_clock(tcg_ctx, uc, db->pc_first, ops, db, cpu, cosim_patch);\n"
+                  "    }\n")
     _replace_once(translator, "    hooked_regions_check(uc, db->tb->pc, db->tb->size);\n",
                   "    hooked_regions_check(uc, db->tb->pc, db->tb->size);\n"
-                  "    if (cosim_end_op != NULL) {\n"
-                  "        for (int i = 0; i < 3; i++) {\n"
-                  "            cosim_size_ops[i]->args[1] = (TCGArg)(int32_t)db->tb->size;\n"
-                  "        }\n"
-                  "        cosim_end_op->args[1] = (TCGArg)(int32_t)(db->tb->pc + db->tb->size);\n"
+                  "    if (cosim_patch[0] != NULL) {\n"
+                  "        uint64_t start = (uint32_t)db->tb->pc, size = db->tb->size;\n"
+                  "        cosim_patch[0]->args[1] = (TCGArg)(start | size << 32);\n"
+                  "        cosim_patch[1]->args[1] = (TCGArg)(int32_t)(start + size);\n"
+                  "        cosim_patch[2]->args[1] = (TCGArg)(int32_t)size;\n"
                   "    }\n")
 
 

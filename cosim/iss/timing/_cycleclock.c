@@ -20,9 +20,8 @@
  * Inline mode (cc_inline_attach, on a Unicorn rebuilt by scripts/unicorn_patch.py): the
  * translated code runs cc_block_hook's fast path itself, reading the block's entry
  * through a cell that the block owns, and calls cc_block_hook_cell for everything else,
- * which runs the slow path and points the cell at the block's entry. Entries never move
- * under a cell: a grown table's old array stays allocated, zeroed (so every cell into it
- * mismatches and refreshes), until cc_release.
+ * which runs the slow path and points the cell at the block's entry. Whenever entries
+ * move or go (the table grows, cc_flush), every cell goes back to no_entry.
  */
 #include <stdint.h>
 #include <stdlib.h>
@@ -83,8 +82,8 @@ typedef struct {
     block_profile *profile; /* NULL unless profiling; same capacity as table */
     uint32_t pending_slot;  /* slot of the block charged last: owner of pending_penalty */
     uint32_t reserved2;
-    void *retired;          /* grown-out tables, zeroed, kept for the cells (inline mode) */
     void *cells;            /* the cells' chunks (inline mode) */
+    void *reserved3;
 } clock_state;
 
 /* A translated block's pointer to its entry (inline mode). */
@@ -100,14 +99,17 @@ typedef struct cell_chunk {
     clock_cell cells[CELLS_PER_CHUNK];
 } cell_chunk;
 
-typedef struct retired_table {
-    struct retired_table *next;
-    block_entry *table;
-} retired_table;
+/* A cell pointing here sends its block down the slow path (the flag, which no cost
+   carries), which points it at the block's entry. */
+#define FLAG_NO_ENTRY 0x8000u
+static block_entry no_entry = {0xFFFFFFFFu, 0, 0, 0, FLAG_NO_ENTRY, 0};
 
-/* Matches no block (size 0): a fresh cell points here, so its first run takes the slow
-   path, which points it at the real entry. */
-static block_entry no_entry = {0xFFFFFFFFu, 0, 0, 0, 0, 0};
+static void reset_cells(clock_state *s)
+{
+    for (cell_chunk *chunk = s->cells; chunk; chunk = chunk->next)
+        for (uint32_t i = 0; i < chunk->used; i++)
+            chunk->cells[i].entry = &no_entry;
+}
 
 static inline uint32_t slot_of(uint32_t address, uint32_t size, uint32_t mask)
 {
@@ -145,21 +147,8 @@ __attribute__((noinline)) static int table_grow(clock_state *s)
                 pending_slot = j;
         }
     }
-    if (s->table && s->cells) {
-        /* Cells point into the old array: keep it, zeroed, so they all refresh. */
-        retired_table *r = malloc(sizeof(retired_table));
-        if (!r) {
-            free(table);
-            free(profile);
-            return -1;
-        }
-        memset(s->table, 0, (size_t)old_capacity * sizeof(block_entry));
-        r->table = s->table;
-        r->next = s->retired;
-        s->retired = r;
-    } else {
-        free(s->table);
-    }
+    reset_cells(s); /* they point into the old array */
+    free(s->table);
     s->table = table;
     s->table_mask = capacity - 1;
     if (profile) {
@@ -185,15 +174,17 @@ __attribute__((noinline)) static block_entry *lookup_slow(clock_state *s, uint32
     uint32_t out[4];
     if (size == 0 || size > 0xFFFF || s->miss(address, size, out) != 0)
         return NULL;
-    if (out[1] > 0xFFFF || out[2] > 0xFFFF || out[3] > 0xFFFF)
+    if (out[1] > 0xFFFF || out[2] > 0xFFFF || out[3] >= FLAG_NO_ENTRY)
         return NULL;
     block_entry *e = &s->table[j];
     e->address = address;
     e->size = (uint16_t)size;
     e->cycles = out[0];
     e->instructions = (uint16_t)out[1];
-    e->taken_penalty = (uint16_t)out[2];
     e->flags = (uint16_t)out[3];
+    /* Zero unless the block ends in a conditional branch: the inline clock takes it as
+       the next block's pending penalty without looking at the flags. */
+    e->taken_penalty = (out[3] & FLAG_COND_BRANCH_END) ? (uint16_t)out[2] : 0;
     s->table_used++;
     return e;
 }
@@ -328,7 +319,7 @@ int cc_store(clock_state *s, uint32_t address, uint32_t size, uint32_t cycles,
              uint32_t instructions, uint32_t taken_penalty, uint32_t flags)
 {
     if (size == 0 || size > 0xFFFF || instructions > 0xFFFF || taken_penalty > 0xFFFF
-        || flags > 0xFFFF)
+        || flags >= FLAG_NO_ENTRY)
         return -1;
     if (!s->table || (s->table_used + 1) * 2 > s->table_mask + 1) {
         if (table_grow(s) != 0)
@@ -344,7 +335,7 @@ int cc_store(clock_state *s, uint32_t address, uint32_t size, uint32_t cycles,
     e->size = (uint16_t)size;
     e->cycles = cycles;
     e->instructions = (uint16_t)instructions;
-    e->taken_penalty = (uint16_t)taken_penalty;
+    e->taken_penalty = (flags & FLAG_COND_BRANCH_END) ? (uint16_t)taken_penalty : 0;
     e->flags = (uint16_t)flags;
     return 0;
 }
@@ -353,6 +344,7 @@ int cc_store(clock_state *s, uint32_t address, uint32_t size, uint32_t cycles,
    so the caller reads them first. */
 void cc_flush(clock_state *s)
 {
+    reset_cells(s);
     if (s->table)
         memset(s->table, 0, (size_t)(s->table_mask + 1) * sizeof(block_entry));
     if (s->profile)
@@ -407,12 +399,6 @@ void cc_profile_disable(clock_state *s)
 void cc_release(clock_state *s)
 {
     cc_profile_disable(s);
-    while (s->retired) {
-        retired_table *r = s->retired;
-        s->retired = r->next;
-        free(r->table);
-        free(r);
-    }
     while (s->cells) {
         cell_chunk *c = s->cells;
         s->cells = c->next;
@@ -433,9 +419,9 @@ typedef struct {
     void *(*new_cell)(void *state);
     void (*slow)(void *uc, uint64_t address, uint32_t size, void *cell);
     uint32_t cycles, instructions, deadline, attention, stop_requested;
-    uint32_t block_address, block_size, fallthrough, pending_penalty;
-    uint32_t entry_address, entry_size, entry_instructions, entry_cycles;
-    uint32_t entry_flags, entry_taken_penalty, cond_branch_flag;
+    uint32_t block_address, fallthrough, pending_penalty; /* block_size follows address */
+    uint32_t entry_instructions, entry_cycles, entry_taken_penalty, entry_flags;
+    uint32_t no_entry_flag;
 } inline_clock;
 
 typedef int (*set_clock_fn)(void *uc, const inline_clock *clock);
@@ -501,17 +487,17 @@ int cc_inline_attach(void *uc, clock_state *s, void *set_clock)
         .attention = offsetof(clock_state, attention),
         .stop_requested = offsetof(clock_state, stop_requested),
         .block_address = offsetof(clock_state, block_address),
-        .block_size = offsetof(clock_state, block_size),
         .fallthrough = offsetof(clock_state, fallthrough_address),
         .pending_penalty = offsetof(clock_state, pending_penalty),
-        .entry_address = offsetof(block_entry, address),
-        .entry_size = offsetof(block_entry, size),
         .entry_instructions = offsetof(block_entry, instructions),
         .entry_cycles = offsetof(block_entry, cycles),
-        .entry_flags = offsetof(block_entry, flags),
         .entry_taken_penalty = offsetof(block_entry, taken_penalty),
-        .cond_branch_flag = FLAG_COND_BRANCH_END,
+        .entry_flags = offsetof(block_entry, flags),
+        .no_entry_flag = FLAG_NO_ENTRY,
     };
+    /* One 64-bit store writes block_address and block_size (little-endian host). */
+    _Static_assert(offsetof(clock_state, block_size) == offsetof(clock_state, block_address) + 4,
+                   "block_size must follow block_address");
     /* Cells may exist only with retired tables kept: mark inline mode before any. */
     if (!s->cells) {
         cell_chunk *chunk = malloc(sizeof(cell_chunk));

@@ -4,7 +4,7 @@ Two implementations share one state record (:class:`ClockState`) and one block-c
 so they give identical counts by construction:
 
 * the native one, a C block hook loaded with ctypes (``_cycleclock.c``), keeps Python off
-  the per-block path. On a Unicorn rebuilt with cosim's changes (patch level 2,
+  the per-block path. On a Unicorn rebuilt with cosim's changes (patch level 3,
   scripts/unicorn_patch.py) translated code runs the hook's fast path inline and calls
   the hook only for the rest (the inline clock); ``COSIM_INLINE_CLOCK=0`` keeps the hook;
 * the Python one runs the same logic in a Python block hook, about 100x slower. It is
@@ -41,7 +41,7 @@ from cosim.iss.unicorn_calls import (
 
 CLOCK_ENV_VAR = "COSIM_CLOCK"
 INLINE_CLOCK_ENV_VAR = "COSIM_INLINE_CLOCK"
-_INLINE_CLOCK_PATCH_LEVEL = 2
+_INLINE_CLOCK_PATCH_LEVEL = 3
 _NO_DEADLINE = (1 << 64) - 1
 
 
@@ -80,8 +80,8 @@ class ClockState(ctypes.Structure):
         ("profile", ctypes.c_void_p),
         ("pending_slot", ctypes.c_uint32),
         ("reserved2", ctypes.c_uint32),
-        ("retired", ctypes.c_void_p),
         ("cells", ctypes.c_void_p),
+        ("reserved3", ctypes.c_void_p),
     )
 
 
