@@ -68,17 +68,20 @@ typedef struct {
     block_entry *table;
     uint32_t table_mask;
     uint32_t attention; /* nonzero while pass_once or stop_flags is set */
-    uint32_t stop_flags;
+    /* Set by another thread (a debugger's interrupt): stop before the next block. A stop
+       at a block boundary is safe anywhere, where Unicorn's emu_stop from another thread
+       can land inside an MMIO callback and make the access replay, side effects twice. */
+    volatile uint32_t stop_requested;
     uint32_t stop_reason;
+    /* Everything above is what every block reads or writes: one 64-byte cache line, as
+       the Python side allocates the state line-aligned. */
+    uint32_t stop_flags;
     uint32_t pass_once;
     uint32_t stop_block_size;
     emu_stop_fn emu_stop;
     miss_fn miss;
     uint32_t table_used;
-    /* Set by another thread (a debugger's interrupt): stop before the next block. A stop
-       at a block boundary is safe anywhere, where Unicorn's emu_stop from another thread
-       can land inside an MMIO callback and make the access replay, side effects twice. */
-    volatile uint32_t stop_requested;
+    uint32_t reserved1;
     block_profile *profile; /* NULL unless profiling; same capacity as table */
     uint32_t pending_slot;  /* slot of the block charged last: owner of pending_penalty */
     uint32_t reserved2;
@@ -495,6 +498,8 @@ int cc_inline_attach(void *uc, clock_state *s, void *set_clock)
         .entry_flags = offsetof(block_entry, flags),
         .no_entry_flag = FLAG_NO_ENTRY,
     };
+    _Static_assert(offsetof(clock_state, stop_flags) == 64,
+                   "the fields every block touches must fit one cache line");
     /* One 64-bit store writes block_address and block_size (little-endian host). */
     _Static_assert(offsetof(clock_state, block_size) == offsetof(clock_state, block_address) + 4,
                    "block_size must follow block_address");

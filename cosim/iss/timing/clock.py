@@ -69,20 +69,31 @@ class ClockState(ctypes.Structure):
         ("table", ctypes.c_void_p),
         ("table_mask", ctypes.c_uint32),
         ("attention", ctypes.c_uint32),
-        ("stop_flags", ctypes.c_uint32),
+        ("stop_requested", ctypes.c_uint32),
         ("stop_reason", ctypes.c_uint32),
+        ("stop_flags", ctypes.c_uint32),
         ("pass_once", ctypes.c_uint32),
         ("stop_block_size", ctypes.c_uint32),
         ("emu_stop", ctypes.c_void_p),
         ("miss", ctypes.c_void_p),
         ("table_used", ctypes.c_uint32),
-        ("stop_requested", ctypes.c_uint32),
+        ("reserved1", ctypes.c_uint32),
         ("profile", ctypes.c_void_p),
         ("pending_slot", ctypes.c_uint32),
         ("reserved2", ctypes.c_uint32),
         ("cells", ctypes.c_void_p),
         ("reserved3", ctypes.c_void_p),
     )
+
+
+_CACHE_LINE_BYTES = 64
+
+
+def _line_aligned_state() -> ClockState:
+    """A zeroed ClockState starting on a cache line, so the fields every translated block
+    touches share one line (``from_buffer`` keeps the buffer alive)."""
+    buffer = (ctypes.c_char * (ctypes.sizeof(ClockState) + _CACHE_LINE_BYTES))()
+    return ClockState.from_buffer(buffer, -ctypes.addressof(buffer) % _CACHE_LINE_BYTES)
 
 
 class _BlockEntry(ctypes.Structure):
@@ -221,7 +232,7 @@ class CycleClock:
     def __init__(self, uc: Uc, costs: BlockCostCache, kind: str | None = None) -> None:
         self._uc = uc
         self.costs = costs
-        self.state = ClockState()
+        self.state = _line_aligned_state()
         self.state.deadline_cycles = _NO_DEADLINE
         self._stop_flags = 0  # mirrors state.stop_flags, which only set_stop_flags writes
         requested = requested_clock_kind(kind)
