@@ -33,7 +33,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-PATCH_LEVEL = 3
+PATCH_LEVEL = 4
 
 _SLOW_PATH_EXIT = '''
 /* cosim: an exit requested during a slow-path access (an MMIO callback's emu_stop, an
@@ -177,6 +177,8 @@ struct uc_cosim_clock {
     uint32_t block_address, fallthrough, pending_penalty; /* block_size follows address */
     uint32_t entry_instructions, entry_cycles, entry_taken_penalty, entry_flags;
     uint32_t no_entry_flag; /* set in the entry a cell points to until the slow call */
+    uint32_t profiling; /* nonzero: also count executions and taken-branch penalties */
+    uint32_t profile_delta, pending_profile, profile_executions, profile_taken;
 };
 
 """
@@ -241,6 +243,7 @@ static void cosim_gen_clock(TCGContext *s, struct uc_struct *uc, uint64_t pc,
     TCGv_ptr cellp = tcg_const_ptr(s, cell);
     TCGv_ptr entry = tcg_temp_local_new_ptr(s);
     TCGv_i64 cycles = tcg_temp_local_new_i64(s);
+    TCGv_i64 penalty = c->profiling ? tcg_temp_local_new_i64(s) : NULL;
     TCGv_ptr state;
     TCGv_i32 bad = tcg_temp_new_i32(s);
     TCGv_i32 t = tcg_temp_new_i32(s);
@@ -271,6 +274,9 @@ static void cosim_gen_clock(TCGContext *s, struct uc_struct *uc, uint64_t pc,
     tcg_gen_ld_i64(s, cycles, state, c->cycles);
     tcg_gen_extu_i32_i64(s, w, u);
     tcg_gen_add_i64(s, cycles, cycles, w);
+    if (penalty != NULL) {
+        tcg_gen_mov_i64(s, penalty, w);
+    }
     tcg_gen_ld32u_i64(s, w, entry, c->entry_cycles);
     tcg_gen_add_i64(s, cycles, cycles, w);
     tcg_gen_ld_i64(s, v, state, c->deadline);
@@ -299,6 +305,22 @@ static void cosim_gen_clock(TCGContext *s, struct uc_struct *uc, uint64_t pc,
     tcg_temp_free_i32(s, k);
     tcg_gen_ld16u_i32(s, u, entry, c->entry_taken_penalty);
     tcg_gen_st_i32(s, u, state, c->pending_penalty);
+    if (penalty != NULL) {
+        /* Profiling: the penalty to the block before, an execution to this one, whose
+           record (at a fixed distance from its entry) owns the next penalty. */
+        TCGv_ptr record = tcg_temp_new_ptr(s);
+        tcg_gen_ld_ptr(s, record, state, c->pending_profile);
+        tcg_gen_ld_i64(s, v, record, c->profile_taken);
+        tcg_gen_add_i64(s, v, v, penalty);
+        tcg_gen_st_i64(s, v, record, c->profile_taken);
+        tcg_gen_ld_ptr(s, record, state, c->profile_delta);
+        tcg_gen_add_ptr(s, record, entry, record);
+        tcg_gen_ld_i64(s, v, record, c->profile_executions);
+        tcg_gen_addi_i64(s, v, v, 1);
+        tcg_gen_st_i64(s, v, record, c->profile_executions);
+        tcg_gen_st_ptr(s, record, state, c->pending_profile);
+        tcg_temp_free_ptr(s, record);
+    }
     tcg_temp_free_ptr(s, state);
     tcg_gen_br(s, done);
 
@@ -329,6 +351,9 @@ static void cosim_gen_clock(TCGContext *s, struct uc_struct *uc, uint64_t pc,
     tcg_temp_free_i32(s, u);
     tcg_temp_free_i32(s, t);
     tcg_temp_free_i32(s, bad);
+    if (penalty != NULL) {
+        tcg_temp_free_i64(s, penalty);
+    }
     tcg_temp_free_i64(s, cycles);
     tcg_temp_free_ptr(s, entry);
     tcg_temp_free_ptr(s, cellp);

@@ -15,7 +15,10 @@
  * cycles charged for its final conditional branch. The counts move with their entries
  * when the table grows, so the hot path only indexes the slot it already computed.
  * Counting has a hook of its own (cc_block_hook_profiled); the caller installs it in
- * place of cc_block_hook while profiling, so a run without profiling pays nothing.
+ * place of cc_block_hook while profiling, so a run without profiling pays nothing. The
+ * inline clock counts in translated code instead (attached with profiling on): a
+ * block's record lies profile_delta bytes from its entry, and pending_profile names the
+ * record owed the next taken-branch penalty.
  *
  * Inline mode (cc_inline_attach, on a Unicorn rebuilt by scripts/unicorn_patch.py): the
  * translated code runs cc_block_hook's fast path itself, reading the block's entry
@@ -83,10 +86,11 @@ typedef struct {
     uint32_t table_used;
     uint32_t reserved1;
     block_profile *profile; /* NULL unless profiling; same capacity as table */
-    uint32_t pending_slot;  /* slot of the block charged last: owner of pending_penalty */
-    uint32_t reserved2;
+    /* The profile record of the block charged last, owner of pending_penalty (while
+       profiling; else or when none, a record nobody reads). */
+    block_profile *pending_profile;
     void *cells;            /* the cells' chunks (inline mode) */
-    void *reserved3;
+    intptr_t profile_delta; /* bytes from a table entry to its profile record */
 } clock_state;
 
 /* A translated block's pointer to its entry (inline mode). */
@@ -101,6 +105,29 @@ typedef struct cell_chunk {
     uint32_t used;
     clock_cell cells[CELLS_PER_CHUNK];
 } cell_chunk;
+
+static block_profile no_profile;
+
+/* Keep profile_delta and pending_profile valid after the table or the profile moved;
+   pending is the slot owning the pending penalty, or -1. */
+static void link_profile(clock_state *s, int64_t pending)
+{
+    if (s->profile && s->table) {
+        s->profile_delta = (char *)s->profile - (char *)s->table;
+        s->pending_profile = pending >= 0 ? &s->profile[pending] : &no_profile;
+    } else {
+        s->profile_delta = 0;
+        s->pending_profile = &no_profile;
+    }
+}
+
+static int64_t pending_slot(const clock_state *s)
+{
+    if (!s->profile || s->pending_profile < s->profile
+        || s->pending_profile > &s->profile[s->table_mask])
+        return -1;
+    return s->pending_profile - s->profile;
+}
 
 /* A cell pointing here sends its block down the slow path (the flag, which no cost
    carries), which points it at the block's entry. */
@@ -135,7 +162,7 @@ __attribute__((noinline)) static int table_grow(clock_state *s)
             return -1;
         }
     }
-    uint32_t pending_slot = 0;
+    int64_t pending = pending_slot(s), moved_pending = -1;
     for (uint32_t i = 0; i < old_capacity; i++) {
         block_entry *e = &s->table[i];
         if (e->size == 0)
@@ -146,8 +173,8 @@ __attribute__((noinline)) static int table_grow(clock_state *s)
         table[j] = *e;
         if (profile) {
             profile[j] = s->profile[i];
-            if (i == s->pending_slot)
-                pending_slot = j;
+            if ((int64_t)i == pending)
+                moved_pending = j;
         }
     }
     reset_cells(s); /* they point into the old array */
@@ -157,8 +184,8 @@ __attribute__((noinline)) static int table_grow(clock_state *s)
     if (profile) {
         free(s->profile);
         s->profile = profile;
-        s->pending_slot = pending_slot;
     }
+    link_profile(s, moved_pending);
     return 0;
 }
 
@@ -213,7 +240,7 @@ __attribute__((noinline)) static void block_hook_slow(void *uc, uint32_t pc, uin
         if (pc != s->fallthrough_address) {
             cycles += s->pending_penalty;
             if (s->profile) /* before lookup: a miss may grow the table and move slots */
-                s->profile[s->pending_slot].taken_penalty_cycles += s->pending_penalty;
+                s->pending_profile->taken_penalty_cycles += s->pending_penalty;
         }
         s->pending_penalty = 0;
     }
@@ -251,9 +278,9 @@ __attribute__((noinline)) static void block_hook_slow(void *uc, uint32_t pc, uin
     s->cycles = cycles + e->cycles;
     s->instructions += e->instructions;
     if (s->profile) {
-        uint32_t slot = (uint32_t)(e - s->table);
-        s->profile[slot].executions++;
-        s->pending_slot = slot;
+        block_profile *counts = &s->profile[e - s->table];
+        counts->executions++;
+        s->pending_profile = counts;
     }
     if (e->flags & FLAG_COND_BRANCH_END) {
         s->pending_penalty = e->taken_penalty;
@@ -292,11 +319,10 @@ static inline __attribute__((always_inline)) void block_hook(void *uc, uint64_t 
                 s->pending_penalty = (e->flags & FLAG_COND_BRANCH_END) ? e->taken_penalty : 0;
                 s->fallthrough_address = pc + size;
                 if (profiling) {
-                    block_profile *profile = s->profile;
                     /* Branch-free: adding a zero penalty is cheaper than testing it. */
-                    profile[s->pending_slot].taken_penalty_cycles += penalty;
-                    profile[slot].executions++;
-                    s->pending_slot = slot;
+                    s->pending_profile->taken_penalty_cycles += penalty;
+                    s->profile[slot].executions++;
+                    s->pending_profile = &s->profile[slot];
                 }
                 return;
             }
@@ -353,7 +379,7 @@ void cc_flush(clock_state *s)
     if (s->profile)
         memset(s->profile, 0, (size_t)(s->table_mask + 1) * sizeof(block_profile));
     s->table_used = 0;
-    s->pending_slot = 0;
+    link_profile(s, -1);
 }
 
 /* The slot holding (address, size), or -1. */
@@ -380,8 +406,7 @@ int cc_profile_enable(clock_state *s)
     s->profile = calloc(s->table_mask + 1, sizeof(block_profile));
     if (!s->profile)
         return -1;
-    int64_t slot = s->block_size ? cc_slot(s, s->block_address, s->block_size) : -1;
-    s->pending_slot = slot >= 0 ? (uint32_t)slot : 0;
+    link_profile(s, s->block_size ? cc_slot(s, s->block_address, s->block_size) : -1);
     return 0;
 }
 
@@ -396,7 +421,7 @@ void cc_profile_disable(clock_state *s)
 {
     free(s->profile);
     s->profile = NULL;
-    s->pending_slot = 0;
+    link_profile(s, -1);
 }
 
 void cc_release(clock_state *s)
@@ -425,6 +450,8 @@ typedef struct {
     uint32_t block_address, fallthrough, pending_penalty; /* block_size follows address */
     uint32_t entry_instructions, entry_cycles, entry_taken_penalty, entry_flags;
     uint32_t no_entry_flag;
+    uint32_t profiling; /* nonzero: count executions and taken penalties too */
+    uint32_t profile_delta, pending_profile, profile_executions, profile_taken;
 } inline_clock;
 
 typedef int (*set_clock_fn)(void *uc, const inline_clock *clock);
@@ -477,9 +504,12 @@ void cc_block_hook_cell(void *uc, uint64_t address, uint32_t size, void *cell)
     c->entry = e ? e : &no_entry;
 }
 
-/* Attach the inline clock through the rebuilt Unicorn's uc_cosim_set_clock. */
-int cc_inline_attach(void *uc, clock_state *s, void *set_clock)
+/* Attach the inline clock through the rebuilt Unicorn's uc_cosim_set_clock; with
+   profiling, s->profile must be allocated (cc_profile_enable). */
+int cc_inline_attach(void *uc, clock_state *s, void *set_clock, int profiling)
 {
+    if (profiling && !s->profile)
+        return -2;
     inline_clock desc = {
         .state = s,
         .new_cell = new_cell,
@@ -497,6 +527,11 @@ int cc_inline_attach(void *uc, clock_state *s, void *set_clock)
         .entry_taken_penalty = offsetof(block_entry, taken_penalty),
         .entry_flags = offsetof(block_entry, flags),
         .no_entry_flag = FLAG_NO_ENTRY,
+        .profiling = profiling != 0,
+        .profile_delta = offsetof(clock_state, profile_delta),
+        .pending_profile = offsetof(clock_state, pending_profile),
+        .profile_executions = offsetof(block_profile, executions),
+        .profile_taken = offsetof(block_profile, taken_penalty_cycles),
     };
     _Static_assert(offsetof(clock_state, stop_flags) == 64,
                    "the fields every block touches must fit one cache line");

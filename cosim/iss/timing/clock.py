@@ -4,7 +4,7 @@ Two implementations share one state record (:class:`ClockState`) and one block-c
 so they give identical counts by construction:
 
 * the native one, a C block hook loaded with ctypes (``_cycleclock.c``), keeps Python off
-  the per-block path. On a Unicorn rebuilt with cosim's changes (patch level 3,
+  the per-block path. On a Unicorn rebuilt with cosim's changes (patch level 4,
   scripts/unicorn_patch.py) translated code runs the hook's fast path inline and calls
   the hook only for the rest (the inline clock); ``COSIM_INLINE_CLOCK=0`` keeps the hook;
 * the Python one runs the same logic in a Python block hook, about 100x slower. It is
@@ -41,7 +41,7 @@ from cosim.iss.unicorn_calls import (
 
 CLOCK_ENV_VAR = "COSIM_CLOCK"
 INLINE_CLOCK_ENV_VAR = "COSIM_INLINE_CLOCK"
-_INLINE_CLOCK_PATCH_LEVEL = 3
+_INLINE_CLOCK_PATCH_LEVEL = 4
 _NO_DEADLINE = (1 << 64) - 1
 
 
@@ -79,10 +79,9 @@ class ClockState(ctypes.Structure):
         ("table_used", ctypes.c_uint32),
         ("reserved1", ctypes.c_uint32),
         ("profile", ctypes.c_void_p),
-        ("pending_slot", ctypes.c_uint32),
-        ("reserved2", ctypes.c_uint32),
+        ("pending_profile", ctypes.c_void_p),
         ("cells", ctypes.c_void_p),
-        ("reserved3", ctypes.c_void_p),
+        ("profile_delta", ctypes.c_ssize_t),
     )
 
 
@@ -269,15 +268,16 @@ class CycleClock:
         else:
             self._hook_handle = self._uc.hook_add(UC_HOOK_BLOCK, self._on_block_python)
 
-    def _attach_inline(self) -> bool:
-        """Switch to the inline clock where the Unicorn build offers it; whether it did."""
+    def _attach_inline(self, profiling: bool = False) -> bool:
+        """Switch to the inline clock (counting blocks when ``profiling``) where the
+        Unicorn build offers it; whether it did. Drops all translated code."""
         assert self._library is not None
         if (os.environ.get(INLINE_CLOCK_ENV_VAR, "1") == "0"
                 or unicorn_patch_level() < _INLINE_CLOCK_PATCH_LEVEL):
             return False
         status = self._library.cc_inline_attach(
             engine_handle(self._uc), ctypes.byref(self.state),
-            ctypes.c_void_p(address_of(uclib.uc_cosim_set_clock)))
+            ctypes.c_void_p(address_of(uclib.uc_cosim_set_clock)), int(profiling))
         if status != 0:
             raise RuntimeError(f"the inline cycle clock could not attach (status {status})")
         self.inline = True
@@ -308,9 +308,11 @@ class CycleClock:
         self._hook_handle = handle
 
     def _restore_plain_clock(self) -> None:
-        """Back from the profiled hook to the inline clock, or to the plain hook."""
-        assert self._library is not None and self._hook_handle is not None
-        if self._attach_inline():
+        """From profiling back to the plain inline clock, or to the plain hook."""
+        assert self._library is not None
+        if self.inline:
+            self._attach_inline()
+        elif self._attach_inline():
             uclib.uc_hook_del(self._uc._uch, self._hook_handle)
             self._hook_handle = None
         else:
@@ -537,7 +539,8 @@ class CycleClock:
         if self._library is not None and not self.profiling:
             if self._library.cc_profile_enable(ctypes.byref(self.state)) != 0:
                 raise MemoryError("the native clock could not allocate its profile")
-            self._swap_native_hook(self._library.cc_block_hook_profiled)
+            if not (self.inline and self._attach_inline(profiling=True)):
+                self._swap_native_hook(self._library.cc_block_hook_profiled)
         s = self.state
         self._py_pending_key = (int(s.block_address), int(s.block_size)) if s.block_size else None
         self.profiling = True

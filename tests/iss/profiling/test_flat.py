@@ -92,9 +92,16 @@ def test_control_loop_with_plant_adds_up(firmware: Callable[[str, str], Path]) -
     assert rows["IRQ0_Handler"].calls > 0
 
 
+@pytest.mark.parametrize("inline", ["1", "0"], ids=["inline-clock", "block-hook"])
 def test_native_and_python_clocks_give_identical_profiles(
         profile_target: Callable[..., ProfiledRun],
-        firmware: Callable[[str, str], Path]) -> None:
+        firmware: Callable[[str, str], Path], monkeypatch: pytest.MonkeyPatch,
+        inline: str) -> None:
+    # The native clock counts in translated code (the inline clock, on the rebuilt
+    # Unicorn) or in its profiled block hook; both must match the Python clock.
+    from cosim.iss.timing.clock import INLINE_CLOCK_ENV_VAR
+
+    monkeypatch.setenv(INLINE_CLOCK_ENV_VAR, inline)
     native, python = profile_target("native"), profile_target("python")
     assert native.profiler.flat_profile() == python.profiler.flat_profile()
     assert native.profiler.counts().cycles == python.profiler.counts().cycles
