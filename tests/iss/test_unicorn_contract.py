@@ -24,6 +24,16 @@ LOAD_PC = CODE + 2
 END = CODE + len(PROGRAM)
 
 
+def _loaded_m3() -> Uc:
+    """A Cortex-M3 with PROGRAM in its code memory and a page of RAM."""
+    uc = Uc(UC_ARCH_ARM, UC_MODE_THUMB)
+    uc.ctl_set_cpu_model(arm.UC_CPU_ARM_CORTEX_M3)
+    uc.mem_map(CODE, 0x1000)
+    uc.mem_map(RAM, 0x1000)
+    uc.mem_write(CODE, PROGRAM)
+    return uc
+
+
 def test_setup_installed_unicorn_with_cosims_changes() -> None:
     if os.environ.get("COSIM_STOCK_UNICORN") == "1":
         pytest.skip("COSIM_STOCK_UNICORN=1 keeps the stock wheel")
@@ -36,11 +46,7 @@ def test_setup_installed_unicorn_with_cosims_changes() -> None:
 def test_a_stop_in_an_mmio_callback_leaves_at_the_access_which_reruns_on_resume() -> None:
     # The stop-and-replay timing of DESIGN.md: the store before the access has happened,
     # the access and everything after it have not, and resuming reruns the access.
-    uc = Uc(UC_ARCH_ARM, UC_MODE_THUMB)
-    uc.ctl_set_cpu_model(arm.UC_CPU_ARM_CORTEX_M3)
-    uc.mem_map(CODE, 0x1000)
-    uc.mem_map(RAM, 0x1000)
-    uc.mem_write(CODE, PROGRAM)
+    uc = _loaded_m3()
     reads: list[int] = []
 
     def on_read(uc: Uc, offset: int, _size: int, _user: object) -> int:
@@ -70,11 +76,7 @@ def test_a_stop_in_an_mmio_callback_leaves_at_the_access_which_reruns_on_resume(
 
 
 def test_an_unmapped_load_stops_at_the_loading_instruction() -> None:
-    uc = Uc(UC_ARCH_ARM, UC_MODE_THUMB)
-    uc.ctl_set_cpu_model(arm.UC_CPU_ARM_CORTEX_M3)
-    uc.mem_map(CODE, 0x1000)
-    uc.mem_map(RAM, 0x1000)
-    uc.mem_write(CODE, PROGRAM)
+    uc = _loaded_m3()
     uc.reg_write(arm.UC_ARM_REG_R1, 0x6000_0000)  # nothing mapped there
     uc.reg_write(arm.UC_ARM_REG_R3, RAM)
     with pytest.raises(Exception, match="UNMAPPED"):

@@ -189,18 +189,32 @@ __attribute__((noinline)) static int table_grow(clock_state *s)
     return 0;
 }
 
-__attribute__((noinline)) static block_entry *lookup_slow(clock_state *s, uint32_t address, uint32_t size)
+/* The entry holding (address, size), or NULL; never calls the cost model. */
+static block_entry *find_entry(clock_state *s, uint32_t address, uint32_t size)
 {
-    if (!s->table || (s->table_used + 1) * 2 > s->table_mask + 1) {
-        if (table_grow(s) != 0)
-            return NULL;
-    }
+    if (!s->table)
+        return NULL;
     uint32_t j = slot_of(address, size, s->table_mask);
     while (s->table[j].size != 0) {
         if (s->table[j].address == address && s->table[j].size == size)
             return &s->table[j];
         j = (j + 1) & s->table_mask;
     }
+    return NULL;
+}
+
+__attribute__((noinline)) static block_entry *lookup_slow(clock_state *s, uint32_t address, uint32_t size)
+{
+    if (!s->table || (s->table_used + 1) * 2 > s->table_mask + 1) {
+        if (table_grow(s) != 0)
+            return NULL;
+    }
+    block_entry *found = find_entry(s, address, size);
+    if (found)
+        return found;
+    uint32_t j = slot_of(address, size, s->table_mask);
+    while (s->table[j].size != 0)
+        j = (j + 1) & s->table_mask;
     uint32_t out[4];
     if (size == 0 || size > 0xFFFF || s->miss(address, size, out) != 0)
         return NULL;
@@ -385,15 +399,8 @@ void cc_flush(clock_state *s)
 /* The slot holding (address, size), or -1. */
 int64_t cc_slot(clock_state *s, uint32_t address, uint32_t size)
 {
-    if (!s->table)
-        return -1;
-    uint32_t j = slot_of(address, size, s->table_mask);
-    while (s->table[j].size != 0) {
-        if (s->table[j].address == address && s->table[j].size == size)
-            return j;
-        j = (j + 1) & s->table_mask;
-    }
-    return -1;
+    block_entry *e = find_entry(s, address, size);
+    return e ? e - s->table : -1;
 }
 
 /* Start counting block executions from zero; the last charged block owns any pending
@@ -480,19 +487,6 @@ static void *new_cell(void *state)
     return c;
 }
 
-/* The entry holding (address, size), or NULL; never calls the cost model. */
-static block_entry *find_entry(clock_state *s, uint32_t address, uint32_t size)
-{
-    if (!s->table)
-        return NULL;
-    uint32_t j = slot_of(address, size, s->table_mask);
-    while (s->table[j].size != 0) {
-        if (s->table[j].address == address && s->table[j].size == size)
-            return &s->table[j];
-        j = (j + 1) & s->table_mask;
-    }
-    return NULL;
-}
 
 /* Translated code's slow call: everything cc_block_hook's slow path does, then the cell
    learns where its block's entry is now. */
