@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from cosim.iss.cpu import Cpu
 from cosim.iss.elf import ElfImage
 from cosim.iss.profiling.calls import FunctionWatch
-from cosim.iss.timing.clock import ExecutionCounts
+from cosim.iss.timing.execution_counts import ExecutionCounts
 
 EXCEPTION_ROW = "(exception entry/return)"
 SLEEP_ROW = "(sleep)"
