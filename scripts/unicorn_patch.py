@@ -6,7 +6,8 @@ block's start, to see whether an exit was requested (perf shows
 translated code does neither. The changes:
 
 1. No exit check after each load and store in translated code. A RAM access on the fast
-   path cannot request an exit (nothing runs during it). An access on the slow path (MMIO
+   path cannot request an exit (nothing runs during it; a request from another thread is
+   seen at the next block's start). An access on the slow path (MMIO
    callbacks, memory hooks, invalid accesses) checks once it has finished and, when an
    exit was requested, leaves with the PC restored to the accessing instruction, so the
    access reruns on resume: the same behaviour as before, which cosim's stop-and-replay
