@@ -95,8 +95,9 @@ typedef struct {
 
 /* A translated block's pointer to its entry (inline mode). */
 typedef struct {
-    block_entry *entry;
+    block_entry *entry; /* first: translated code loads it */
     clock_state *state;
+    uint32_t shared;    /* the state's fallback cell, shared when memory ran out */
 } clock_cell;
 
 #define CELLS_PER_CHUNK 1024u
@@ -463,28 +464,34 @@ typedef struct {
 
 typedef int (*set_clock_fn)(void *uc, const inline_clock *clock);
 
-/* A new cell for a block being translated; never NULL (out of memory, all such blocks
-   share one cell, which stays correct: it mismatches and refreshes). */
-static void *new_cell(void *state)
+static clock_cell *take_cell(cell_chunk *chunk, clock_state *s, uint32_t shared)
 {
-    static clock_cell shared = {&no_entry, NULL};
-    clock_state *s = (clock_state *)state;
-    cell_chunk *chunk = s->cells;
-    if (!chunk || chunk->used == CELLS_PER_CHUNK) {
-        chunk = malloc(sizeof(cell_chunk));
-        if (!chunk) {
-            shared.state = s;
-            shared.entry = &no_entry;
-            return &shared;
-        }
-        chunk->used = 0;
-        chunk->next = s->cells;
-        s->cells = chunk;
-    }
     clock_cell *c = &chunk->cells[chunk->used++];
     c->entry = &no_entry;
     c->state = s;
+    c->shared = shared;
     return c;
+}
+
+/* A new cell for a block being translated; never NULL. Out of memory, such blocks share
+   the state's fallback cell (the first cell of its first chunk), which never points at
+   an entry, so they always take the slow path, which stays exact. */
+static void *new_cell(void *state)
+{
+    clock_state *s = (clock_state *)state;
+    cell_chunk *chunk = s->cells; /* cc_inline_attach made the first one */
+    if (chunk->used == CELLS_PER_CHUNK) {
+        cell_chunk *fresh = malloc(sizeof(cell_chunk));
+        if (!fresh) {
+            while (chunk->next)
+                chunk = chunk->next;
+            return &chunk->cells[0];
+        }
+        fresh->used = 0;
+        fresh->next = chunk;
+        s->cells = chunk = fresh;
+    }
+    return take_cell(chunk, s, 0);
 }
 
 
@@ -494,8 +501,10 @@ void cc_block_hook_cell(void *uc, uint64_t address, uint32_t size, void *cell)
 {
     clock_cell *c = (clock_cell *)cell;
     block_hook_slow(uc, (uint32_t)address, size, c->state);
-    block_entry *e = find_entry(c->state, (uint32_t)address, size);
-    c->entry = e ? e : &no_entry;
+    if (!c->shared) {
+        block_entry *e = find_entry(c->state, (uint32_t)address, size);
+        c->entry = e ? e : &no_entry;
+    }
 }
 
 /* Attach the inline clock through the rebuilt Unicorn's uc_cosim_set_clock; with
@@ -532,7 +541,7 @@ int cc_inline_attach(void *uc, clock_state *s, void *set_clock, int profiling)
     /* One 64-bit store writes block_address and block_size (little-endian host). */
     _Static_assert(offsetof(clock_state, block_size) == offsetof(clock_state, block_address) + 4,
                    "block_size must follow block_address");
-    /* Cells may exist only with retired tables kept: mark inline mode before any. */
+    /* The first chunk holds the fallback cell new_cell hands out when memory runs out. */
     if (!s->cells) {
         cell_chunk *chunk = malloc(sizeof(cell_chunk));
         if (!chunk)
@@ -540,6 +549,7 @@ int cc_inline_attach(void *uc, clock_state *s, void *set_clock, int profiling)
         chunk->used = 0;
         chunk->next = NULL;
         s->cells = chunk;
+        take_cell(chunk, s, 1);
     }
     return ((set_clock_fn)set_clock)(uc, &desc);
 }
