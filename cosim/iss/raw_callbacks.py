@@ -17,7 +17,7 @@ from typing import Any
 from unicorn import UC_HOOK_INTR, UcError
 from unicorn.unicorn_py3.unicorn import uclib
 
-from cosim.iss.unicorn_calls import engine_handle
+from cosim.iss.unicorn_calls import engine_handle, hook_add_on_every_address
 
 MmioRead = Callable[[int, int, int], int]  # (offset, size_bytes, user) -> value
 MmioWrite = Callable[[int, int, int, int], None]  # (offset, size_bytes, value, user)
@@ -83,10 +83,7 @@ class RawCallbacks:
                 fail(error)
 
         pointer = _HOOK_INTR(on_interrupt)
-        handle = ctypes.c_size_t()
-        status = uclib.uc_hook_add(self._handle, ctypes.byref(handle), UC_HOOK_INTR,
-                                   ctypes.cast(pointer, ctypes.c_void_p), None,
-                                   ctypes.c_uint64(1), ctypes.c_uint64(0))
+        status, _handle = hook_add_on_every_address(self._uc, UC_HOOK_INTR, pointer, None)
         if status != 0:
             raise UcError(status)
         self._kept.append(pointer)

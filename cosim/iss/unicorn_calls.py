@@ -40,8 +40,9 @@ def unicorn_patch_level() -> int:
     """Which of cosim's changes to Unicorn the loaded library carries (0: the stock wheel).
 
     ``make setup`` rebuilds Unicorn with them (scripts/unicorn_patch.py): no exit check
-    after each RAM load and store, one inline check per block. Results are identical
-    either way; load/store-heavy firmware runs faster with them.
+    after each RAM load and store, one inline check per block, and the inline cycle
+    clock (level 2 and up). Results are identical either way; firmware runs faster with
+    them.
     """
     level = getattr(uclib, "uc_cosim_patch_level", None)
     return int(level()) if level is not None else 0
@@ -62,16 +63,24 @@ MEM_READ = bare(uclib.uc_mem_read)
 MEM_WRITE = bare(uclib.uc_mem_write)
 
 
+def hook_add_on_every_address(uc: Any, hook_type: int, function: Any,
+                              user_data: ctypes.c_void_p | None) -> tuple[int, ctypes.c_size_t]:
+    """``uc_hook_add`` of C function pointer ``function`` as a ``hook_type`` hook on every
+    address (begin 1 > end 0), passing ``user_data``: (Unicorn's status, the handle)."""
+    handle = ctypes.c_size_t()
+    status = uclib.uc_hook_add(engine_handle(uc), ctypes.byref(handle), hook_type,
+                               ctypes.cast(function, ctypes.c_void_p), user_data,
+                               ctypes.c_uint64(1), ctypes.c_uint64(0))
+    return status, handle
+
+
 def add_native_hook(uc: Any, hook_type: int, function: Any, user_data: ctypes.Structure,
                     what: str) -> ctypes.c_size_t:
     """Register C ``function`` (a native helper's) as a ``hook_type`` hook on every address,
     passing it a pointer to ``user_data``; the caller keeps ``user_data`` alive. Returns
     the hook handle; RuntimeError names ``what`` when Unicorn refuses."""
-    handle = ctypes.c_size_t()
-    status = uclib.uc_hook_add(engine_handle(uc), ctypes.byref(handle), hook_type,
-                               ctypes.cast(function, ctypes.c_void_p),
-                               ctypes.c_void_p(ctypes.addressof(user_data)),
-                               ctypes.c_uint64(1), ctypes.c_uint64(0))
+    status, handle = hook_add_on_every_address(
+        uc, hook_type, function, ctypes.c_void_p(ctypes.addressof(user_data)))
     if status != 0:
         raise RuntimeError(f"uc_hook_add for the native {what} failed with {status}")
     return handle
