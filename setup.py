@@ -1,5 +1,5 @@
-"""Builds the native helpers (cycle clock, TLB fill, exception frames): plain shared libraries
-cosim loads with ctypes."""
+"""Builds the native helpers (cycle clock, TLB fill, exception frames, plant DOPRI5): plain shared
+libraries cosim loads with ctypes."""
 
 from setuptools import Extension, setup
 
@@ -22,6 +22,22 @@ setup(
             sources=["cosim/iss/_frames.c"],
             extra_compile_args=["-O3", "-std=c99"],
             optional=True,  # without a compiler the Python exception frames take over
+        ),
+        Extension(
+            "cosim.analog.native._dopri",
+            sources=["cosim/analog/native/_dopri.c"],
+            # No contraction into fused multiply-adds: the same roundings as the Python
+            # reference, which tests compare it with.
+            extra_compile_args=["-O2", "-std=c99", "-ffp-contract=off", "-fno-fast-math"],
+            libraries=["m"],
+            optional=True,  # without a compiler the Python DOPRI5 takes over
+        ),
+        Extension(
+            "cosim.sync._fastio",
+            sources=["cosim/sync/_fastio.c"],
+            # No fused multiply-add: the plant's sums must round as written.
+            extra_compile_args=["-O3", "-std=c99", "-ffp-contract=off"],
+            optional=True,  # without a compiler the plant and peripherals stay in Python
         ),
     ]
 )

@@ -108,8 +108,15 @@ def _simulate(solver: Solver) -> tuple[np.ndarray, list[LocatedEvent], StepperMo
     return np.array(rows), events, plant
 
 
-# LSODA, and DOPRI5: the testbench's, whose restarts begin at the step size reached.
-METHODS = ("LSODA", "DOPRI5")
+# LSODA, and DOPRI5: the testbench's, whose restarts begin at the step size reached; it
+# runs in C when the native library is built, and "DOPRI5-python" is its Python reference.
+METHODS = ("LSODA", "DOPRI5", "DOPRI5-python")
+
+
+def _solver(method: str) -> AdaptiveSolver:
+    if method == "DOPRI5-python":
+        return AdaptiveSolver("DOPRI5", native=False)
+    return AdaptiveSolver(method)
 
 
 @pytest.fixture(scope="module")
@@ -121,7 +128,7 @@ def reference() -> tuple[np.ndarray, list[LocatedEvent], StepperMotor]:
 def runs(request: pytest.FixtureRequest,
          reference: tuple[np.ndarray, list[LocatedEvent], StepperMotor]
          ) -> dict[str, tuple[np.ndarray, list[LocatedEvent], StepperMotor]]:
-    return {"adaptive": _simulate(AdaptiveSolver(request.param)), "reference": reference}
+    return {"adaptive": _simulate(_solver(request.param)), "reference": reference}
 
 
 def test_the_drive_exercises_sticking_reversing_and_running(runs: dict) -> None:
@@ -151,5 +158,5 @@ def test_same_events_at_the_same_times(runs: dict) -> None:
 
 @pytest.mark.parametrize("method", METHODS)
 def test_recommended_tolerances_are_what_the_solver_uses(method: str) -> None:
-    rtol, atol = AdaptiveSolver(method).tolerances(StepperMotor())
+    rtol, atol = _solver(method).tolerances(StepperMotor())
     assert (rtol, atol) == (RECOMMENDED_TOLERANCES["rtol"], RECOMMENDED_TOLERANCES["atol"])

@@ -35,7 +35,9 @@ enable pins are jumpered high, as on the common L298N modules. Nonlinear: use an
 adaptive solver, with :data:`RECOMMENDED_TOLERANCES` (the ones the testbench runs). It is
 given no Jacobian on purpose: with one LSODA switched to its stiff method and ran slower.
 The right-hand side is also given on lists of floats (:meth:`derivatives_held`), which the
-testbench's DOPRI5 steps on without numpy.
+Python DOPRI5 steps on without numpy, and in C (:meth:`native_kernel`, the same
+expressions in ``cosim/analog/native/_dopri.c``), which the testbench's DOPRI5 runs when
+the native library is built; this Python model stays the reference.
 """
 
 from __future__ import annotations
@@ -46,6 +48,7 @@ from collections.abc import Callable
 import numpy as np
 
 from cosim.analog.models.l298n_bridge import BridgeChannel
+from cosim.analog.native import KERNEL_STEPPER, NativeKernel
 from cosim.analog.plant import EventSpec, Parameter, Plant, Signal, parameter_table
 
 HALT = "halt"
@@ -190,6 +193,16 @@ class StepperMotor(Plant):
 
         return rates
 
+    def native_kernel(self, u: np.ndarray) -> NativeKernel:
+        """The C kernel of :meth:`derivatives_held` and :meth:`event_value` for input ``u``
+        and the present mode; the order of the parameters is ``_dopri.c``'s S_* list."""
+        v_a, v_b = self._phase_voltages(u)
+        direction = self.direction
+        return NativeKernel(KERNEL_STEPPER, (
+            self._n, self._k, self._r, self._inv_l, self._detent, self._inv_j, self._viscous,
+            direction * self._friction, v_a, v_b, 1.0 if direction == 0 else 0.0,
+            float(direction), self._friction))
+
     def output(self, t_s: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """States, the rotor position in full steps, and the torque (N m)."""
         angle, speed, i_a, i_b = x.tolist()
@@ -225,6 +238,11 @@ class StepperMotor(Plant):
             torque = self.torque_N_m(float(state[0]), float(state[2]), float(state[3]))
             self.direction = 1 if torque >= 0.0 else -1
         return state
+
+    def snapshot(self) -> object:
+        """The mode (``direction``, an int: no deep copy needed); the adaptive solver takes
+        one at every restart of its integration."""
+        return {"direction": self.direction}
 
     def on_inputs(self, t_s: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Keeps the mode consistent with the state (also at reset); the state is unchanged."""

@@ -7,7 +7,7 @@ cheaper per step for a small plant).
 That keeps event semantics identical to the ZOH and RK4 solvers: solve_ivp counts a
 crossing from g = 0, so restarting exactly on a root it just reported can report the
 same root again; here every located time is on the post-crossing side.  Each step's
-dense output is the interpolant that brentq refines a crossing on, as in solve_ivp.
+dense output is the interpolant a crossing is refined on, as in solve_ivp.
 
 The scipy solver is restarted only where the trajectory has a reason to change: at an
 input change, at a located event, or when the caller starts from a state, time or plant
@@ -21,7 +21,9 @@ right-hand side has a kink, such as a rate limit).
 
 DOPRI5 also restarts cheaply: a new integration for the same plant starts at the step
 size the previous one had reached, rather than at an estimated first step, so an input
-change or an event costs about one step more, not a ramp of small steps.
+change or an event costs about one step more, not a ramp of small steps. For a plant with
+a native kernel (:mod:`cosim.analog.native`: the stepper) DOPRI5 runs each integration in
+one C call, with the same arithmetic and event location as the Python steps.
 """
 
 from __future__ import annotations
@@ -33,6 +35,8 @@ from typing import cast
 import numpy as np
 from scipy.integrate import BDF, LSODA, RK45, OdeSolver, Radau
 
+from cosim.analog import native as native_library
+from cosim.analog.native import NativeDopri5, NativeModel
 from cosim.analog.plant import EventSpec, Plant
 from cosim.analog.solvers.base import AdvanceResult, SolverError, checked_arguments
 from cosim.analog.solvers.dopri import Dopri5, ListDerivatives, ListRhs
@@ -65,7 +69,7 @@ class _Chain:
     plant: Plant
     u: np.ndarray
     modes: object
-    solver: OdeSolver | Dopri5
+    solver: OdeSolver | Dopri5 | NativeDopri5
     scanner: EventScanner | None
     t_s: float
     x: np.ndarray
@@ -86,7 +90,7 @@ def _same(a: object, b: object) -> bool:
         return False
 
 
-def _lsoda_work(solver: OdeSolver | Dopri5) -> np.ndarray | None:
+def _lsoda_work(solver: OdeSolver | Dopri5 | NativeDopri5) -> np.ndarray | None:
     """LSODA's real work array, whose first entry is its critical time (t_bound), when
     this scipy keeps LSODA's state per instance; else None.
 
@@ -101,13 +105,13 @@ def _lsoda_work(solver: OdeSolver | Dopri5) -> np.ndarray | None:
     return work if isinstance(work, np.ndarray) else None
 
 
-def _extendable(solver: OdeSolver | Dopri5) -> bool:
+def _extendable(solver: OdeSolver | Dopri5 | NativeDopri5) -> bool:
     """Whether a finished solver may be sent on to a later t_bound (and stay alive while
     other solvers run): always for the Python solvers, for LSODA on per-instance state."""
     return not isinstance(solver, LSODA) or _lsoda_work(solver) is not None
 
 
-def _extend(solver: OdeSolver | Dopri5, t1_s: float) -> None:
+def _extend(solver: OdeSolver | Dopri5 | NativeDopri5, t1_s: float) -> None:
     """Sends a solver that finished at its t_bound on to ``t1_s`` (s).
 
     The Python solvers read ``t_bound`` at every step; LSODA also holds it as its critical
@@ -129,13 +133,16 @@ class AdaptiveSolver:
     ``solver_tolerances`` mapping (keys "rtol", "atol") supplies them if it has one,
     else 1e-8 and 1e-10.  ``max_step_s`` bounds the internal step (s).
     ``continue_between_calls=False`` restarts the scipy solver at every call, as a
-    reference for the continuing integration.
+    reference for the continuing integration. ``native`` (DOPRI5 only): None runs a plant
+    with a native kernel in C when the library is built and ``COSIM_NATIVE_PLANT`` is not
+    0, False always in Python (the reference), True in C or raises SolverError.
     """
 
     def __init__(self, method: str | None = None, *, rtol: float | None = None,
                  atol: Tolerance | None = None, stiff: bool = False,
                  max_step_s: float = np.inf, event_time_tolerance_s: float = 1e-15,
-                 max_events: int = 10_000, continue_between_calls: bool = True) -> None:
+                 max_events: int = 10_000, continue_between_calls: bool = True,
+                 native: bool | None = None) -> None:
         if method is None:
             method = "Radau" if stiff else "RK45"
         canonical = {name.lower(): name for name in _METHODS}.get(method.lower())
@@ -150,6 +157,10 @@ class AdaptiveSolver:
         self.event_time_tolerance_s = event_time_tolerance_s
         self.max_events = max_events
         self.continue_between_calls = continue_between_calls
+        self.native = native
+        # Read once: COSIM_NATIVE_PLANT applies to solvers made after it is set.
+        self._native_usable = native is not False and native_library.available()
+        self._native_solver: tuple[Plant, NativeDopri5] | None = None
         self._chain: _Chain | None = None
         # DOPRI5: (plant, step size in s, time in s) where the last integration ended. A
         # start earlier than that time (a reset, a look-ahead undone) takes no hint, so a
@@ -180,13 +191,18 @@ class AdaptiveSolver:
         def rhs(t_s: float, x: np.ndarray) -> np.ndarray:
             return plant.derivatives(t_s, x, u)
 
-        rtol, atol = self.tolerances(plant)
-        scanner = EventScanner(plant, u, self.event_time_tolerance_s) if plant.events() else None
-        g = scanner.values(t_a_s, x_a) if scanner is not None else []
+        first_step_s = None
         if self.method == "DOPRI5":
             hint = self._step_hint
             first_step_s = hint[1] if hint is not None and hint[0] is plant \
                 and t_a_s >= hint[2] else None
+            native_chain = self._start_native(plant, t_a_s, x_a, u, t1_s, first_step_s)
+            if native_chain is not None:
+                return native_chain
+        rtol, atol = self.tolerances(plant)
+        scanner = EventScanner(plant, u, self.event_time_tolerance_s) if plant.events() else None
+        g = scanner.values(t_a_s, x_a) if scanner is not None else []
+        if self.method == "DOPRI5":
             dopri = Dopri5(_list_rhs(plant, u), t_a_s, x_a, t1_s, rtol=rtol, atol=atol,
                            max_step=self.max_step_s, first_step_s=first_step_s)
             return _Chain(plant, u, plant.snapshot(), dopri, scanner, t_a_s, x_a.copy(), g)
@@ -201,6 +217,54 @@ class AdaptiveSolver:
         solver = _SCIPY_METHODS[self.method](rhs, t_a_s, x_a, t1_s, **options)
         return _Chain(plant, u, plant.snapshot(), solver, scanner, t_a_s, x_a.copy(), g)
 
+    def _start_native(self, plant: Plant, t_a_s: float, x_a: np.ndarray, u: np.ndarray,
+                      t1_s: float, first_step_s: float | None) -> _Chain | None:
+        """A DOPRI5 chain run in C, or None for the Python one (see ``native``)."""
+        kernel = None
+        if self._native_usable and _offers_native(plant):
+            kernel = cast(NativeModel, plant).native_kernel(u)
+        if kernel is None:
+            if self.native:
+                raise SolverError(f"no native DOPRI5 for {type(plant).__name__} here (library "
+                                  f"built and enabled: {native_library.available()})")
+            return None
+        kept = self._native_solver
+        if kept is not None and kept[0] is plant:
+            solver = kept[1]
+        else:
+            rtol, atol = self.tolerances(plant)
+            solver = NativeDopri5(len(x_a), [spec.direction for spec in plant.events()],
+                                  rtol=rtol, atol=atol, max_step_s=float(self.max_step_s),
+                                  event_tolerance_s=self.event_time_tolerance_s)
+            self._native_solver = (plant, solver)
+        if first_step_s is None or not first_step_s > 0.0:
+            # The Python solver's first-step estimate, so both paths start alike.
+            rtol, atol = self.tolerances(plant)
+            first_step_s = Dopri5(_list_rhs(plant, u), t_a_s, x_a, t1_s, rtol=rtol,
+                                  atol=atol, max_step=self.max_step_s).h_abs
+        # One integration at a time per solver: a new chain takes over the native state.
+        solver.restart(kernel, t_a_s, x_a.tolist(), t1_s, first_step_s)
+        return _Chain(plant, u, plant.snapshot(), solver, None, t_a_s, x_a.copy(), [])
+
+    def _native_segment(self, chain: _Chain, t1_s: float
+                        ) -> tuple[float, np.ndarray, EventSpec | None]:
+        """_segment's loop in one C call; the same hint and continuation afterwards."""
+        solver = chain.solver
+        assert isinstance(solver, NativeDopri5)
+        try:
+            index = solver.run()
+        except FloatingPointError as error:
+            raise SolverError(f"{self.method} failed on {type(chain.plant).__name__} at "
+                              f"t={solver.t!r} s: {error}") from None
+        if index is not None:
+            self._step_hint = (chain.plant, solver.h_abs, solver.step_start_t)
+            return solver.event_t, solver.event_y, chain.plant.events()[index]
+        chain.t_s, chain.x = t1_s, solver.y
+        self._step_hint = (chain.plant, solver.h_abs, t1_s)
+        if self.continue_between_calls:
+            self._chain = chain
+        return t1_s, chain.x.copy(), None
+
     def _segment(self, plant: Plant, t_a_s: float, x_a: np.ndarray, u: np.ndarray,
                  t1_s: float) -> tuple[float, np.ndarray, EventSpec | None]:
         if t1_s - t_a_s <= _NEGLIGIBLE_ULPS * math.ulp(t1_s):
@@ -213,6 +277,8 @@ class AdaptiveSolver:
         else:
             chain = self._start(plant, t_a_s, x_a, u, t1_s)
         solver = chain.solver
+        if isinstance(solver, NativeDopri5):
+            return self._native_segment(chain, t1_s)
         while solver.status == "running":
             message = solver.step()
             if solver.status == "failed":
@@ -252,7 +318,7 @@ class AdaptiveSolver:
     def _locate(chain: _Chain, t_b_s: float, x_b: np.ndarray, g_b: list[float]
                 ) -> tuple[float, np.ndarray, EventSpec] | None:
         """The earliest crossing in the step, refined on the step's dense output."""
-        assert chain.scanner is not None
+        assert chain.scanner is not None and not isinstance(chain.solver, NativeDopri5)
         t_a_s, dense = chain.t_s, chain.solver.dense_output()
 
         def state_at(s: float) -> np.ndarray:
@@ -267,6 +333,16 @@ class AdaptiveSolver:
 
 
 _GIVES_LIST_RHS: dict[type, bool] = {}   # a Protocol check costs microseconds: once a class
+_OFFERS_NATIVE: dict[type, bool] = {}
+
+
+def _offers_native(plant: Plant) -> bool:
+    """Whether the plant's class has a native kernel (NativeModel), checked once a class."""
+    kind = type(plant)
+    offers = _OFFERS_NATIVE.get(kind)
+    if offers is None:
+        offers = _OFFERS_NATIVE[kind] = isinstance(plant, NativeModel)
+    return offers
 
 
 def _list_rhs(plant: Plant, u: np.ndarray) -> ListRhs:

@@ -2,8 +2,8 @@
 
 A crossing is counted in (t_a, t_b] only when the event function leaves a strictly
 nonzero value: rising means g(t_a) < 0 <= g(t_b), falling g(t_a) > 0 >= g(t_b).  The
-located time is nudged to the post-crossing side of the root, so restarting there never
-finds the same crossing again.
+located time is the post-crossing end of a bracket around the root, so restarting there
+never finds the same crossing again.
 
 Limits, shared by every solver: crossings are detected from the event function's values
 at step ends (ZOH: at samples spaced by the plant's fastest mode), so a function that
@@ -22,13 +22,13 @@ import math
 from collections.abc import Callable
 
 import numpy as np
-from scipy.optimize import brentq
 
 from cosim.analog.plant import AffineEvent, EventSpec, Plant, compile_generated
 from cosim.analog.solvers.base import AdvanceResult, LocatedEvent, SolverError
 
-# brentq refuses relative tolerances below four machine epsilons.
-_BRENTQ_RTOL = 4.0 * float(np.finfo(float).eps)
+# A bound on bracketed_crossing's iterations: with a bisection at least every third one,
+# about 3 log2(step / tolerance) suffice (~130 for a 1 s step at 1e-15 s).
+_MAX_ROOT_ITERATIONS = 400
 
 StateAt = Callable[[float], np.ndarray]
 """The state at ``s`` seconds after the start of the step being searched."""
@@ -131,15 +131,50 @@ class EventScanner:
             x = state_at(offset_s)
             return float(self.plant.event_value(name, t_a_s + offset_s, x, self.u))
 
-        def past(value: float) -> bool:
-            return value >= 0.0 if g_a < 0.0 else value <= 0.0
+        return bracketed_crossing(g, g_a, g_b, length_s, tolerance_s)
 
-        root_s = float(brentq(g, 0.0, length_s, xtol=tolerance_s, rtol=_BRENTQ_RTOL))
-        step_s = tolerance_s
-        while root_s < length_s and not past(g(root_s)):
-            root_s = min(root_s + step_s, length_s)
-            step_s *= 2.0
-        return root_s
+
+def bracketed_crossing(g: Callable[[float], float], g_a: float, g_b: float, length_s: float,
+                       tolerance_s: float) -> float:
+    """The post-crossing end (s) of a bracket of width at most ``tolerance_s`` (s) around
+    the crossing of ``g`` on (0, ``length_s``], where g(0) = ``g_a`` is strictly nonzero and
+    g(length_s) = ``g_b`` is on the far side of zero (or zero).
+
+    Illinois regula falsi (the secant point between the bracket's ends, the retained end's
+    value halved when the same end is kept twice), with a bisection after two steps that
+    did not halve the bracket, and every point at least tolerance_s / 2 inside the bracket.
+    ``g`` is called only strictly inside (0, length_s). Written out rather than scipy's
+    brentq so that the native DOPRI5 (cosim/analog/native/_dopri.c) can do the very same
+    steps, and because a call per step through brentq's wrappers cost more than the search.
+    """
+    rising = g_a < 0.0
+    a, b, ga, gb = 0.0, length_s, g_a, g_b
+    margin_s, width_s = 0.5 * tolerance_s, length_s
+    stalls = side = 0
+    for _ in range(_MAX_ROOT_ITERATIONS):
+        if width_s <= tolerance_s:
+            break
+        if stalls >= 2:
+            s = a + 0.5 * width_s
+            stalls = 0
+        else:
+            s = a + width_s * (ga / (ga - gb))
+        s = min(max(s, a + margin_s), b - margin_s)
+        value = g(s)
+        if (value >= 0.0) if rising else (value <= 0.0):
+            b, gb = s, value
+            if side > 0:
+                ga *= 0.5
+            side = 1
+        else:
+            a, ga = s, value
+            if side < 0:
+                gb *= 0.5
+            side = -1
+        new_width_s = b - a
+        stalls = stalls + 1 if new_width_s > 0.5 * width_s else 0
+        width_s = new_width_s
+    return b
 
 
 def advance_with_events(plant: Plant, t0_s: float, x0: np.ndarray, u: np.ndarray, t1_s: float,

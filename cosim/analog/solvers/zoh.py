@@ -1,7 +1,7 @@
 """The exact solver for linear plants: zero-order-hold discretisation.
 
 Events on a linear plant are found by sampling the closed-form solution across the
-interval and refining sign changes with brentq on that same closed form.  The sample
+interval and refining sign changes on that same closed form.  The sample
 spacing follows the plant's fastest mode; the common case, an interval short against
 every time constant, costs only the two end points.  Every sample state of an interval
 comes out of one matrix product (``ZohDiscretisation.states_along``).  When every event of
