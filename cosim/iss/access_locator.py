@@ -39,6 +39,11 @@ _REGISTER_IDS = {name: UC_ARM_REG_R0 + i for i, name in enumerate(_NAMES[:13])}
 _REGISTER_IDS.update(sp=UC_ARM_REG_SP, lr=UC_ARM_REG_LR)
 
 
+def register_id(name: str) -> int:
+    """Unicorn's id of a core register named as the locator names them (r0..r12, sp, lr)."""
+    return _REGISTER_IDS[name]
+
+
 @dataclass(frozen=True)
 class _MemoryOperand:
     """A load or store of a block: where it is and how its address is formed."""
@@ -96,6 +101,15 @@ class AccessLocator:
                                              checked_source, width or 0))
             self._operands[key] = cached
         return cached
+
+    def candidates(self, block: BlockCost, is_write: bool) -> list[_MemoryOperand]:
+        """The block's stores (``is_write``) or loads the locator considers, in order."""
+        key = (block.address, block.size_bytes, is_write)
+        candidates = self._by_direction.get(key)
+        if candidates is None:
+            candidates = [op for op in self._memory_operands(block) if op.is_store == is_write]
+            self._by_direction[key] = candidates
+        return candidates
 
     def locate(self, block: BlockCost, address: int, is_write: bool,
                value: int | None = None) -> int | None:

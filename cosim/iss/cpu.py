@@ -42,7 +42,7 @@ from cosim.iss.exception_engine import (
 from cosim.iss.faults import CpuFault, FaultInfo, FaultKind
 from cosim.iss.memory_map import MemoryMap
 from cosim.iss.mmio_access import MmioAccesses
-from cosim.iss.raw_callbacks import RawCallbacks
+from cosim.iss.raw_callbacks import NativeMmio, RawCallbacks
 from cosim.iss.register_batch import CoreRegister, RegisterBatch
 from cosim.iss.run_outcome import Pause, Replay, RunResult, StopKind
 from cosim.iss.scheduler import CycleScheduler
@@ -61,6 +61,7 @@ UNICORN_CPU_MODELS = {  # board core -> Unicorn CPU model (never UC_MODE_MCLASS)
 WFI = 0xBF30
 WFE = 0xBF20
 _HINTS_AS_NOPS = (0xBF10, 0xBF40)  # YIELD, SEV: come as invalid instructions
+NativePages = Callable[[int], NativeMmio | None]  # page -> its native callbacks, if any
 REGISTER_NAMES = (*(f"r{i}" for i in range(13)), "sp", "lr", "pc", "xpsr")
 _REGISTER_IDS = (*(arm.UC_ARM_REG_R0 + i for i in range(13)), arm.UC_ARM_REG_SP,
                  arm.UC_ARM_REG_LR, arm.UC_ARM_REG_PC, arm.UC_ARM_REG_XPSR)
@@ -174,10 +175,12 @@ class Cpu:
         uc.reg_write(arm.UC_ARM_REG_XPSR, 1 << 24)
         self._reset_registers.write([0, 0, 0, initial_sp, 0, 0xFFFFFFFF, reset_vector & ~1])
 
-    def attach(self, device: MmioDevice) -> None:
-        """Put a memory-mapped device on the bus (before running)."""
+    def attach(self, device: MmioDevice, native: NativePages | None = None) -> None:
+        """Put a memory-mapped device on the bus (before running); ``native`` gives the
+        C callbacks of pages a native fast path serves (cosim.sync.fastio)."""
         for page in self.bus.attach(device):
-            self.callbacks.map_mmio(page, PAGE_BYTES, self.mmio.on_read, self.mmio.on_write, page)
+            self.callbacks.map_mmio(page, PAGE_BYTES, self.mmio.on_read, self.mmio.on_write,
+                                    page, native(page) if native is not None else None)
         self.mmio.forget_routes()
 
     def debug_hooks(self) -> DebugHooks:

@@ -48,7 +48,11 @@ class MmioAccesses:
         self._scs = scs
         self._pc = pc
         self._stop = stop
-        self._locator = AccessLocator(uc)
+        self.locator = self._locator = AccessLocator(uc)
+        # The native fast path's state (cosim.sync.fastio), told about replays; and what
+        # drops its plans when the code changes.
+        self.native: Any = None
+        self.forget_native_code: Callable[[], None] | None = None
         self.pending: Access | None = None  # the access the last stop was for
         self._replay: Access | None = None  # the access to apply when it reruns
         self._replay_cycles = 0
@@ -62,15 +66,21 @@ class MmioAccesses:
         assert self.pending is not None
         self._replay_cycles = self._clock.cycles
         self._replay = self.pending
+        if self.native is not None:
+            self.native.replay_pending = 1
         return self.pending
 
     def cancel_replay(self) -> None:
         """The code that was to rerun the access will not (an exception, a jump)."""
         self._replay = None
+        if self.native is not None:
+            self.native.replay_pending = 0
 
     def forget_code(self) -> None:
         """The code in memory changed: drop the decoded blocks."""
         self._locator.forget()
+        if self.forget_native_code is not None:
+            self.forget_native_code()
 
     def set_alignment_trap(self, enabled: bool) -> None:
         """Fault unaligned accesses (CCR.UNALIGN_TRP) or not."""
@@ -110,7 +120,7 @@ class MmioAccesses:
             return self._unmapped(False, address)
         replay = self._replay
         if replay is not None and replay == (False, address):
-            self._replay = None
+            self._end_replay()
             return device.read(address, size, self._replay_cycles)
         if route[1]:
             cycle = self._cycle_of_access(address, False, None, stop_after=False)
@@ -129,7 +139,7 @@ class MmioAccesses:
             return
         replay = self._replay
         if replay is not None and replay == (True, address):
-            self._replay = None
+            self._end_replay()
             device.write(address, size, value, self._replay_cycles)
             if device is self._scs:
                 self.set_alignment_trap(self._scs.control.unaligned_trap)
@@ -145,6 +155,11 @@ class MmioAccesses:
             self._stop_for_new_events()
             return
         device.write(address, size, value, self._clock_state.cycles)
+
+    def _end_replay(self) -> None:
+        self._replay = None
+        if self.native is not None:
+            self.native.replay_pending = 0
 
     def _cycle_of_access(self, address: int, is_write: bool, value: int | None, *,
                          stop_after: bool) -> int | None:

@@ -22,6 +22,8 @@ from cosim.iss.unicorn_calls import engine_handle, hook_add_on_every_address
 MmioRead = Callable[[int, int, int], int]  # (offset, size_bytes, user) -> value
 MmioWrite = Callable[[int, int, int, int], None]  # (offset, size_bytes, value, user)
 InterruptHook = Callable[[int], None]  # (interrupt number)
+# (C read function, C write function, their region record with py_read and py_write)
+NativeMmio = tuple[ctypes.c_void_p, ctypes.c_void_p, Any]
 
 # uint64_t (*)(uc_engine *, uint64_t offset, unsigned size, void *user) and its write
 # twin; ``user`` travels in the Python closure instead, so libunicorn gets NULL.
@@ -47,8 +49,12 @@ class RawCallbacks:
         self._uc.emu_stop()
 
     def map_mmio(self, address: int, size_bytes: int, read: MmioRead, write: MmioWrite,
-                 user: int) -> None:
-        """Map ``size_bytes`` at ``address`` as MMIO served by ``read`` and ``write``."""
+                 user: int, native: NativeMmio | None = None) -> None:
+        """Map ``size_bytes`` at ``address`` as MMIO served by ``read`` and ``write``.
+
+        With ``native`` (C read and write functions and their region record), Unicorn
+        calls those instead; they serve what they can and pass the rest on to ``read``
+        and ``write`` through the record's ``py_read`` and ``py_write``."""
         fail = self._fail
 
         def on_read(_uc: object, offset: int, size: int, _user: object) -> int:
@@ -65,9 +71,17 @@ class RawCallbacks:
                 fail(error)
 
         read_pointer, write_pointer = _MMIO_READ(on_read), _MMIO_WRITE(on_write)
-        status = uclib.uc_mmio_map(self._handle, address, size_bytes,
-                                   ctypes.cast(read_pointer, ctypes.c_void_p), None,
-                                   ctypes.cast(write_pointer, ctypes.c_void_p), None)
+        read_address = ctypes.cast(read_pointer, ctypes.c_void_p)
+        write_address = ctypes.cast(write_pointer, ctypes.c_void_p)
+        user_data: ctypes.c_void_p | None = None
+        if native is not None:
+            native_read, native_write, region = native
+            region.py_read, region.py_write = read_address.value, write_address.value
+            read_address, write_address = native_read, native_write
+            user_data = ctypes.c_void_p(ctypes.addressof(region))
+            self._kept.append(region)
+        status = uclib.uc_mmio_map(self._handle, address, size_bytes, read_address, user_data,
+                                   write_address, user_data)
         if status != 0:
             raise UcError(status)
         self._kept += [read_pointer, write_pointer]

@@ -10,6 +10,7 @@ import heapq
 import itertools
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 
 @dataclass(order=True)
@@ -34,6 +35,10 @@ class CycleScheduler:
     def __init__(self) -> None:
         self._heap: list[ScheduledEvent] = []
         self._sequence = itertools.count()
+        # A native fast path may have started something whose events only ``prepare()``
+        # schedules: while ``native_pending.pending`` is set, it runs before any question.
+        self.native_pending: Any = None
+        self.prepare: Callable[[], None] | None = None
 
     def schedule(
         self, cycle: int, action: Callable[[int], None], *, priority: int = 0, name: str = ""
@@ -45,6 +50,9 @@ class CycleScheduler:
 
     def next_cycle(self) -> int | None:
         """The cycle of the earliest live event, or None when nothing is scheduled."""
+        native = self.native_pending
+        if native is not None and native.pending and self.prepare is not None:
+            self.prepare()
         heap = self._heap
         while heap and heap[0].cancelled:
             heapq.heappop(heap)
@@ -52,6 +60,9 @@ class CycleScheduler:
 
     def fire_due(self, now_cycles: int) -> int:
         """Run every live event due at or before ``now_cycles``, in order; returns how many."""
+        native = self.native_pending
+        if native is not None and native.pending and self.prepare is not None:
+            self.prepare()
         fired = 0
         heap = self._heap
         while heap and heap[0].cycle <= now_cycles:

@@ -13,6 +13,16 @@ class PlantOutputPort:
         self._runner = runner
         self._index = index
 
+    @property
+    def runner(self) -> PlantRunner:
+        """The plant runner this port reads."""
+        return self._runner
+
+    @property
+    def index(self) -> int:
+        """The plant output's index."""
+        return self._index
+
     def sample_V(self, now_cycles: int) -> float:
         """The output at ``now_cycles``, in its own unit (volts for an ADC input)."""
         self._runner.advance_to(now_cycles)
@@ -32,6 +42,16 @@ class PlantInputPort:
         self._index = index
         self.high_value = high_value
         self.low_value = low_value
+
+    @property
+    def runner(self) -> PlantRunner:
+        """The plant runner this port drives."""
+        return self._runner
+
+    @property
+    def index(self) -> int:
+        """The plant input's index."""
+        return self._index
 
     def drive_V(self, now_cycles: int, value_V: float) -> None:
         """Hold the input at ``value_V`` from ``now_cycles`` on."""

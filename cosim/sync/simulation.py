@@ -19,6 +19,8 @@ from cosim.iss.peripherals.device import RegisterDevice
 from cosim.iss.peripherals.factory import build_peripherals, port_names
 from cosim.iss.peripherals.gpio import GpioPort
 from cosim.iss.peripherals.uart import Uart
+from cosim.sync.fastio import fast_io_for
+from cosim.sync.native_plant import make_runner
 from cosim.sync.plant_runner import PlantRunner
 from cosim.sync.ports import PlantInputPort, PlantOutputPort
 from cosim.sync.recording import Recorder, RecordingError
@@ -68,14 +70,19 @@ class Simulation:
 
             chosen = solver if solver is not None and not isinstance(solver, str) else \
                 choose_solver(plant, solver)
-            self.runner = PlantRunner(plant, chosen, self.board.clock_hz, self.cpu.scheduler,
+            self.runner = make_runner(plant, chosen, self.board.clock_hz, self.cpu.scheduler,
                                       lookahead_cycles=round(lookahead_s * self.board.clock_hz))
         self.wiring = dict(wiring or {})
         ports, event_wiring = self._resolve_wiring()
         self.devices: dict[str, RegisterDevice] = build_peripherals(
             self.board, self.cpu.scheduler, self.cpu.scs.state.pend, ports)
+        self.fastio = fast_io_for(self.cpu, self.runner)
         for device in self.devices.values():
-            self.cpu.attach(device)
+            if self.fastio is not None:
+                self.fastio.serve(device)
+        native_pages = self.fastio.native_pages if self.fastio is not None else None
+        for device in self.devices.values():
+            self.cpu.attach(device, native_pages)
         self._connect_events(event_wiring)
         self._connect_uarts(uart or {})
         self.recorder = Recorder(self.trace, self.cpu, self.devices, self.runner, plant)

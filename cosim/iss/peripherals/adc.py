@@ -13,12 +13,17 @@ Registers (offsets from the base):
   0x10 DR       last result (12 bits); reading clears EOC
   0x14 CONVTIME conversion time in CPU cycles (read-only)
   0x20+4n DATAn last result of channel n
+
+A single-mode conversion start can be served natively (:mod:`cosim.sync.fastio` sets
+``native``): SR and CHSEL then live in the native record, and a start it made (cycle,
+channel, volts sampled) waits there until :meth:`flush_native` schedules its end of
+conversion, which the scheduler and every Python access do first.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -44,6 +49,13 @@ class AdcSample(NamedTuple):
     code: int
 
 
+class _Registers:
+    """SR and CHSEL of an ADC the native path does not serve."""
+
+    sr = 0
+    chsel = 0
+
+
 class Adc(RegisterDevice):
     """The ADC; ``sources[n]`` is the input of channel n."""
 
@@ -60,6 +72,9 @@ class Adc(RegisterDevice):
         self.offset_V = offset_V
         self._seed = seed
         self._rng = np.random.default_rng(seed)
+        # SR lives here, or in the native record (a FastIoAdc) while the native path serves.
+        self._registers: Any = _Registers()
+        self.native: Any = None
         self.sr = 0
         self.results = [0] * len(self.sources)
         self.samples: list[AdcSample] = []
@@ -75,7 +90,8 @@ class Adc(RegisterDevice):
                      description="EN START CONT SCAN EOCIE EOSIE"),
             Register("SR", 0x04, on_read=lambda _n: self.sr, on_write=self._write_sr,
                      description="EOC BUSY OVR EOS"),
-            Register("CHSEL", 0x08, writable_mask=0x1F, description="single-mode channel"),
+            Register("CHSEL", 0x08, writable_mask=0x1F, on_write=self._write_chsel,
+                     description="single-mode channel"),
             Register("SCANMASK", 0x0C, writable_mask=0xFFFF, description="scan channels"),
             Register("DR", 0x10, Access.RO, on_read=self._read_dr, description="last result",
                      on_peek=lambda _n: self.bank.values[0x10]),
@@ -88,6 +104,63 @@ class Adc(RegisterDevice):
                       for n in range(len(self.sources))]
         return RegisterBank(self.name, self.base, registers)
 
+    @property
+    def sr(self) -> int:
+        """The status register's value."""
+        value: int = self._registers.sr
+        return value
+
+    @sr.setter
+    def sr(self, value: int) -> None:
+        self._registers.sr = value
+
+    def serve_natively(self, native: Any) -> None:
+        """Keep SR and CHSEL in ``native`` (a FastIoAdc) from now on."""
+        native.sr, native.chsel = self.sr, self.bank.values[0x08]
+        self._registers = self.native = native
+
+    def flush_native(self) -> None:
+        """Fold what the native path did into this object: CR's value, and a conversion
+        it started, whose end is scheduled here."""
+        native = self.native
+        if native.cr_dirty:
+            self.bank.values[0x00] = native.cr
+            native.cr_dirty = 0
+        if native.start_pending:
+            native.start_pending = 0
+            cycle = native.start_cycle
+            self._sequence = []
+            self._held = (cycle, native.start_channel, native.start_volts)
+            self._pending = self._scheduler.schedule(cycle + self.conversion_cycles,
+                                                     self._complete, name=self._eoc_name)
+
+    def read(self, address: int, size_bytes: int, now_cycles: int) -> int:
+        """A software read."""
+        if self.native is not None:
+            self.flush_native()
+        return super().read(address, size_bytes, now_cycles)
+
+    def write(self, address: int, size_bytes: int, value: int, now_cycles: int) -> None:
+        """A software write."""
+        if self.native is not None:
+            self.flush_native()
+        super().write(address, size_bytes, value, now_cycles)
+
+    def peek(self, address: int, now_cycles: int) -> int:
+        """A register's value without read side effects."""
+        if self.native is not None:
+            self.flush_native()
+        return super().peek(address, now_cycles)
+
+    def dump(self, now_cycles: int) -> list[tuple[str, int, int]]:
+        """``(register, address, value)`` of every readable register."""
+        if self.native is not None:
+            self.flush_native()
+        return super().dump(now_cycles)
+
+    def _write_chsel(self, value: int, _now: int) -> None:
+        self._registers.chsel = value
+
     def _result_reader(self, channel: int) -> Callable[[int], int]:
         return lambda _now: self.results[channel]
 
@@ -98,7 +171,10 @@ class Adc(RegisterDevice):
             self._pending.cancel()
         self._pending = None
         self._rng = np.random.default_rng(self._seed)
+        if self.native is not None:
+            self.native.start_pending = self.native.cr_dirty = 0
         self.sr = 0
+        self._registers.chsel = 0
         self.results = [0] * len(self.sources)
         self.samples.clear()
         self._sequence = []

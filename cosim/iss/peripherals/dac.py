@@ -13,9 +13,16 @@ between the controller and the motion-control circuit it commands):
   drawn from a generator seeded per instance (reseeded at reset).
 
 A lost write leaves the output at its previous value; ``dropped`` lists them.
+
+With no fault option, a DR write can be served natively (:mod:`cosim.sync.fastio` sets
+``native``): the output code, the count of accepted writes and the (cycle, volts) log
+then live in the native record until :meth:`flush_native` folds them in, which every
+Python access, ``writes`` and a reset do first.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 
@@ -49,15 +56,71 @@ class Dac(RegisterDevice):
         self.drop_probability = drop_probability
         self._seed = seed
         self._rng = np.random.default_rng(seed)
-        self.writes: list[tuple[int, float]] = []  # (cycle the output changed, volts)
+        self._writes: list[tuple[int, float]] = []  # (cycle the output changed, volts)
         self.dropped: list[tuple[int, int]] = []  # (cycle of the lost write, code)
         self._accepted = 0
         self._pending: list[ScheduledEvent] = []
+        self.native: Any = None  # a FastIoDac while the native path serves DR
         super().__init__(name, base)
+
+    @property
+    def has_faults(self) -> bool:
+        """Whether any timing fault or settling is modelled (the native path has none)."""
+        return bool(self.settling_cycles or self.update_delay_cycles or self.drop_every
+                    or self.drop_probability)
+
+    @property
+    def writes(self) -> list[tuple[int, float]]:
+        """(cycle the output changed, volts) of every update so far."""
+        if self.native is not None:
+            self.flush_native()
+        return self._writes
+
+    def flush_native(self) -> None:
+        """Fold what the native path did (DR, accepted writes, the log) into this object."""
+        native = self.native
+        if native.accepted:
+            self._accepted += native.accepted
+            native.accepted = 0
+            self.bank.values[0x04] = native.code
+        count = native.log_len
+        if count:
+            self._writes += zip(native.log_cycles[:count], native.log_volts[:count],
+                                strict=True)
+            native.log_len = 0
+
+    def read(self, address: int, size_bytes: int, now_cycles: int) -> int:
+        """A software read."""
+        if self.native is not None:
+            self.flush_native()
+        return super().read(address, size_bytes, now_cycles)
+
+    def write(self, address: int, size_bytes: int, value: int, now_cycles: int) -> None:
+        """A software write."""
+        if self.native is not None:
+            self.flush_native()
+        super().write(address, size_bytes, value, now_cycles)
+
+    def peek(self, address: int, now_cycles: int) -> int:
+        """A register's value without read side effects."""
+        if self.native is not None:
+            self.flush_native()
+        return super().peek(address, now_cycles)
+
+    def dump(self, now_cycles: int) -> list[tuple[str, int, int]]:
+        """``(register, address, value)`` of every readable register."""
+        if self.native is not None:
+            self.flush_native()
+        return super().dump(now_cycles)
+
+    def _write_cr(self, value: int, _now: int) -> None:
+        if self.native is not None:
+            self.native.enabled = value & 1
 
     def _build_bank(self) -> RegisterBank:
         return RegisterBank(self.name, self.base, [
-            Register("CR", 0x00, writable_mask=0x1, description="EN"),
+            Register("CR", 0x00, writable_mask=0x1, on_write=self._write_cr,
+                     description="EN"),
             Register("DR", 0x04, writable_mask=0xFFF, on_write=self._write_dr, timed=True,
                      description="output code, 12 bits"),
         ])
@@ -65,7 +128,10 @@ class Dac(RegisterDevice):
     def reset(self) -> None:
         """Disabled, output code 0, fault generator reseeded, pending updates dropped."""
         super().reset()
-        self.writes.clear()
+        if self.native is not None:
+            self.native.accepted = self.native.log_len = 0
+            self.native.enabled = self.native.code = 0
+        self._writes.clear()
         self.dropped.clear()
         self._accepted = 0
         self._rng = np.random.default_rng(self._seed)
@@ -102,5 +168,5 @@ class Dac(RegisterDevice):
             self._drive(now_cycles, volts)
 
     def _drive(self, cycle: int, volts: float) -> None:
-        self.writes.append((cycle, volts))
+        self.writes.append((cycle, volts))  # (after what the native path logged)
         self.sink.drive_V(cycle, volts)

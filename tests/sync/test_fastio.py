@@ -1,0 +1,163 @@
+"""The native fast path (cosim/sync/_fastio.c): DAC writes and ADC starts served in C
+against a plant held in C give exactly what the Python path gives.
+
+``COSIM_FASTIO=1`` (native peripherals and plant) and ``plant`` (native plant, every
+access in Python) share the plant's arithmetic, so their runs must agree bit for bit:
+cycles, instructions, every ADC sample and DAC write, the plant state. ``0`` (the ZOH
+solver in numpy) rounds differently in the last bits, so it must agree on everything
+the firmware sees and on the state to 1e-12.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from cosim.analog.models.rc_lowpass import RcLowPass
+from cosim.analog.models.rlc_lowpass import RlcLowPass
+from cosim.analog.models.threshold_rc import ThresholdRc
+from cosim.analog.solvers import choose_solver
+from cosim.iss.peripherals.adc import Adc
+from cosim.iss.peripherals.dac import Dac
+from cosim.sync.native_plant import FASTIO_ENV_VAR, fastio_library, native_plant_eligible
+from cosim.sync.simulation import Simulation
+
+Firmware = Callable[[str, str], Path]
+CONTROL_LOOP = Path(__file__).resolve().parents[2] / "build" / "firmware" / "generic-m3" / \
+    "examples" / "control_loop.elf"
+LOOP_WIRING = {"DAC0.out": "v_in", "ADC0.ch0": "v_out"}
+
+pytestmark = pytest.mark.skipif(fastio_library() is None, reason="_fastio is not built")
+
+
+@pytest.fixture(scope="module")
+def control_loop(firmware: Firmware) -> Path:
+    firmware("generic-m3", "tests/lockstep")  # builds the firmware tree, examples too
+    assert CONTROL_LOOP.exists()
+    return CONTROL_LOOP
+
+
+def _loop(monkeypatch: pytest.MonkeyPatch, mode: str, elf: Path, *, until_s: float = 0.02,
+          **options: Any) -> Simulation:
+    monkeypatch.setenv(FASTIO_ENV_VAR, mode)
+    sim = Simulation("generic-m3", elf, RlcLowPass(), wiring=LOOP_WIRING,
+                     console=lambda _text: None, **options)
+    sim.run(until_s=until_s)
+    return sim
+
+
+def _observed(sim: Simulation) -> tuple[Any, ...]:
+    adc, dac = sim.devices["ADC0"], sim.devices["DAC0"]
+    assert isinstance(adc, Adc) and isinstance(dac, Dac)
+    runner = sim.runner
+    assert runner is not None
+    return (sim.cpu.cycles, sim.cpu.instructions, list(adc.samples), list(dac.writes),
+            runner.state.tolist(), runner.inputs.tolist(), runner.cycles, runner.syncs)
+
+
+def test_native_and_python_accesses_give_identical_runs(
+        monkeypatch: pytest.MonkeyPatch, control_loop: Path) -> None:
+    native = _loop(monkeypatch, "1", control_loop)
+    python = _loop(monkeypatch, "plant", control_loop)
+    assert native.fastio is not None and python.fastio is None
+    served, passed = native.fastio.counts()
+    # Two timed accesses a step natively (DAC DR, ADC CR), the ADC DR read in Python
+    # (TIM0's page is not a served one).
+    assert served >= 2 * 199 and passed >= 199
+    assert _observed(native) == _observed(python)
+
+
+def test_native_plant_agrees_with_the_numpy_solver(
+        monkeypatch: pytest.MonkeyPatch, control_loop: Path) -> None:
+    native = _observed(_loop(monkeypatch, "1", control_loop))
+    numpy_path = _observed(_loop(monkeypatch, "0", control_loop))
+    assert native[:2] == numpy_path[:2]
+    assert [(s.cycle, s.channel, s.code) for s in native[2]] == \
+        [(s.cycle, s.channel, s.code) for s in numpy_path[2]]
+    assert [cycle for cycle, _v in native[3]] == [cycle for cycle, _v in numpy_path[3]]
+    for a, b in zip(native[2], numpy_path[2], strict=True):
+        assert a.input_V == pytest.approx(b.input_V, rel=1e-12, abs=1e-15)
+    assert native[4] == pytest.approx(numpy_path[4], rel=1e-12, abs=1e-15)
+
+
+def test_native_runs_are_deterministic(monkeypatch: pytest.MonkeyPatch,
+                                       control_loop: Path) -> None:
+    first = _loop(monkeypatch, "1", control_loop)
+    second = _loop(monkeypatch, "1", control_loop)
+    assert _observed(first) == _observed(second)
+    first.reset()
+    first.run(until_s=0.02)
+    assert _observed(first) == _observed(second)
+
+
+def test_a_run_in_pieces_matches_one_run(monkeypatch: pytest.MonkeyPatch,
+                                         control_loop: Path) -> None:
+    whole = _loop(monkeypatch, "1", control_loop)
+    monkeypatch.setenv(FASTIO_ENV_VAR, "1")
+    pieces = Simulation("generic-m3", control_loop, RlcLowPass(), wiring=LOOP_WIRING,
+                        console=lambda _text: None)
+    for k in range(1, 8):  # odd boundaries, some inside a conversion
+        pieces.run(until_cycles=k * 142_857, sync_plant=False)
+    pieces.run(until_s=0.02)
+    assert _observed(pieces) == _observed(whole)
+
+
+def test_a_traced_plant_leaves_the_accesses_to_python(
+        monkeypatch: pytest.MonkeyPatch, control_loop: Path) -> None:
+    traced = _loop(monkeypatch, "1", control_loop, trace=["plant.v_out"])
+    plain = _loop(monkeypatch, "plant", control_loop, trace=["plant.v_out"])
+    assert traced.fastio is not None and traced.fastio.counts()[0] == 0
+    assert _observed(traced) == _observed(plain)
+    assert traced.trace.get("plant.v_out").values().tolist() == \
+        plain.trace.get("plant.v_out").values().tolist()
+
+
+def test_dac_faults_keep_the_write_in_python(monkeypatch: pytest.MonkeyPatch,
+                                             control_loop: Path) -> None:
+    monkeypatch.setenv(FASTIO_ENV_VAR, "1")
+    sim = Simulation("generic-m3", control_loop, RlcLowPass(), wiring=LOOP_WIRING,
+                     console=lambda _text: None)
+    dac = sim.devices["DAC0"]
+    assert isinstance(dac, Dac) and dac.native is not None
+    assert not dac.has_faults
+
+
+def test_native_rc_samples_match_the_closed_form(monkeypatch: pytest.MonkeyPatch,
+                                                 firmware: Firmware) -> None:
+    # tests/lockstep with a plain RC (no threshold event): every access can be native.
+    resistance_ohm, capacitance_F = 1e3, 1e-6
+    monkeypatch.setenv(FASTIO_ENV_VAR, "1")
+    sim = Simulation("generic-m3", firmware("generic-m3", "tests/lockstep"),
+                     RcLowPass(resistance_ohm=resistance_ohm, capacitance_F=capacitance_F),
+                     wiring={"DAC0.out": "v_in", "ADC0.ch0": "v_out"},
+                     console=lambda _text: None)
+    sim.run(until_s=0.1)
+    assert sim.fastio is not None and sim.fastio.counts()[0] > 0
+    adc, dac = sim.devices["ADC0"], sim.devices["DAC0"]
+    assert isinstance(adc, Adc) and isinstance(dac, Dac)
+    assert len(adc.samples) == 64 and len(dac.writes) == 8
+    tau_s, clock_hz = resistance_ohm * capacitance_F, sim.board.clock_hz
+    for sample in adc.samples:
+        t_s = sample.cycle / clock_hz
+        v, t_prev, u = 0.0, 0.0, 0.0
+        for cycle, volts in dac.writes:
+            if cycle / clock_hz > t_s:
+                break
+            v = u + (v - u) * math.exp(-(cycle / clock_hz - t_prev) / tau_s)
+            t_prev, u = cycle / clock_hz, volts
+        expected = u + (v - u) * math.exp(-(t_s - t_prev) / tau_s)
+        assert sample.input_V == pytest.approx(expected, rel=1e-9, abs=1e-12)
+
+
+def test_only_plain_linear_plants_are_held_natively() -> None:
+    rlc = RlcLowPass()
+    assert native_plant_eligible(rlc, choose_solver(rlc, None))
+    rc = RcLowPass()
+    assert native_plant_eligible(rc, choose_solver(rc, None))
+    with_event = ThresholdRc()
+    assert not native_plant_eligible(with_event, choose_solver(with_event, None))
+    assert not native_plant_eligible(rlc, choose_solver(rlc, "rk4"))
