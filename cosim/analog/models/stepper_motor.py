@@ -119,6 +119,8 @@ class StepperMotor(Plant):
         self._phase_V = (0.0, 0.0)
         # derivatives' right-hand side for the last (input, mode), as derivatives_held.
         self._held_key: tuple[list[float], int] | None = None
+        # native_kernel's kernels by (input bytes, mode): a full-step drive has a few.
+        self._kernels: dict[tuple[bytes, int], NativeKernel] = {}
         # +1 or -1: turning that way (friction -F or +F); 0: stuck by dry friction.
         self.direction = self._direction_at_rest(0.0)
         self._held = self.derivatives_held(np.zeros(4))
@@ -196,6 +198,15 @@ class StepperMotor(Plant):
     def native_kernel(self, u: np.ndarray) -> NativeKernel:
         """The C kernel of :meth:`derivatives_held` and :meth:`event_value` for input ``u``
         and the present mode; the order of the parameters is ``_dopri.c``'s S_* list."""
+        key = (u.tobytes(), self.direction)
+        kernel = self._kernels.get(key)
+        if kernel is None:
+            if len(self._kernels) >= 64:   # inputs other than logic levels: stay bounded
+                self._kernels.clear()
+            kernel = self._kernels[key] = self._native_kernel(u)
+        return kernel
+
+    def _native_kernel(self, u: np.ndarray) -> NativeKernel:
         v_a, v_b = self._phase_voltages(u)
         direction = self.direction
         return NativeKernel(KERNEL_STEPPER, (

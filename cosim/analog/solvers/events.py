@@ -144,8 +144,8 @@ def bracketed_crossing(g: Callable[[float], float], g_a: float, g_b: float, leng
     value halved when the same end is kept twice), with a bisection after two steps that
     did not halve the bracket, and every point at least tolerance_s / 2 inside the bracket.
     ``g`` is called only strictly inside (0, length_s). Written out rather than scipy's
-    brentq so that the native DOPRI5 (cosim/analog/native/_dopri.c) can do the very same
-    steps, and because a call per step through brentq's wrappers cost more than the search.
+    brentq so that the native DOPRI5 (cosim/analog/native/_dopri.c) can take the very same
+    steps (and brentq's Python wrappers cost about as much as the evaluations themselves).
     """
     rising = g_a < 0.0
     a, b, ga, gb = 0.0, length_s, g_a, g_b
