@@ -58,7 +58,7 @@ class _State(ctypes.Structure):
                 ("g", ctypes.c_double * MAX_EVENTS), ("atol", ctypes.c_double * MAX_STATES),
                 ("step_start_t", ctypes.c_double), ("event_t", ctypes.c_double),
                 ("event_y", ctypes.c_double * MAX_STATES), ("event_index", ctypes.c_int),
-                ("steps", ctypes.c_long), ("rejected", ctypes.c_long)]
+                ("fresh", ctypes.c_int), ("steps", ctypes.c_long), ("rejected", ctypes.c_long)]
 
 
 class NativeKernel(NamedTuple):
@@ -85,8 +85,6 @@ def _library() -> ctypes.CDLL | None:
             library = ctypes.CDLL(str(candidate))
         except OSError:
             continue
-        library.cosim_dopri_start.argtypes = [ctypes.POINTER(_Model), ctypes.POINTER(_State)]
-        library.cosim_dopri_start.restype = ctypes.c_int
         library.cosim_dopri_run.argtypes = [ctypes.POINTER(_Tableau), ctypes.POINTER(_Model),
                                             ctypes.POINTER(_State)]
         library.cosim_dopri_run.restype = ctypes.c_int
@@ -136,7 +134,7 @@ class NativeDopri5:
                  event_tolerance_s: float) -> None:
         library = _library()
         assert library is not None, "check available() first"
-        self._library = library
+        self._run = library.cosim_dopri_run   # bound once: the look-up costs as much as a call
         n = n_states
         if n > MAX_STATES or len(event_directions) > MAX_EVENTS:
             raise ValueError("plant too large for the native DOPRI5")
@@ -155,24 +153,25 @@ class NativeDopri5:
         self._n = n
         self._tableau_ref = ctypes.byref(_tableau())
         self._model_ref, self._state_ref = ctypes.byref(model), ctypes.byref(state)
+        self._kernel: NativeKernel | None = None
         self.status = "finished"
 
     def restart(self, kernel: NativeKernel, t0_s: float, y0: list[float], t_bound: float,
                 first_step_s: float) -> None:
         """A new integration of ``kernel`` from (t0_s, y0) towards t_bound (s), trying a
         first step of ``first_step_s`` (s)."""
-        model, state = self._model, self._state
-        parameters = kernel.parameters
-        if len(parameters) > MAX_PARAMS:
-            raise ValueError("too many kernel parameters for the native DOPRI5")
-        model.kernel = kernel.kernel
-        model.params[:len(parameters)] = parameters
+        state = self._state
+        if kernel is not self._kernel:
+            model, parameters = self._model, kernel.parameters
+            if len(parameters) > MAX_PARAMS:
+                raise ValueError("too many kernel parameters for the native DOPRI5")
+            model.kernel = kernel.kernel
+            model.params[:len(parameters)] = parameters
+            self._kernel = kernel
         state.t, state.t_bound = t0_s, t_bound
         state.h_abs = min(first_step_s, self._max_step_s)
         state.y[:self._n] = y0
-        if self._library.cosim_dopri_start(self._model_ref, self._state_ref) != RUN_REACHED:
-            raise ValueError(f"the native library has no kernel {kernel.kernel} for "
-                             f"{self._n} states and {model.n_events} events")
+        state.fresh = 1
         self.status = "running" if t_bound > t0_s else "finished"
 
     @property
@@ -226,14 +225,15 @@ class NativeDopri5:
 
     def run(self) -> int | None:
         """Integrates to ``t_bound`` (None) or to the first event (its index)."""
-        outcome = self._library.cosim_dopri_run(self._tableau_ref, self._model_ref,
-                                                self._state_ref)
+        outcome = self._run(self._tableau_ref, self._model_ref, self._state_ref)
         if outcome == RUN_REACHED:
             self.status = "finished"
             return None
         if outcome == RUN_EVENT:
             return int(self._state.event_index)
         self.status = "failed"
-        raise FloatingPointError("Required step size is less than spacing between numbers."
-                                 if outcome == RUN_FAILED else f"native run failed ({outcome})")
+        if outcome == RUN_FAILED:
+            raise FloatingPointError("Required step size is less than spacing between numbers.")
+        raise ValueError(f"the native library has no kernel {self._model.kernel} for "
+                         f"{self._n} states and {self._model.n_events} events")
 

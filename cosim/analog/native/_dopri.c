@@ -50,6 +50,7 @@ typedef struct {
     double step_start_t, event_t;
     double event_y[MAX_STATES];
     int event_index;
+    int fresh;              /* a new integration: f and g at (t, y) still to compute */
     long steps, rejected;
 } dopri_state_t;
 
@@ -266,24 +267,20 @@ static int valid(const model_t *m)
            && m->n_events <= 2;
 }
 
-/* The derivatives and event values at the state's (t, y): a new integration. */
-int cosim_dopri_start(const model_t *m, dopri_state_t *st)
-{
-    if (!valid(m))
-        return RUN_BAD_MODEL;
-    rates(m, st->t, st->y, st->f);
-    if (m->n_events > 0)
-        events(m, st->t, st->y, st->g);
-    return RUN_REACHED;
-}
-
 /* Steps from st->t to st->t_bound, or to the first event (Dopri5.step, then
-   AdaptiveSolver._first_event and EventScanner.first_crossing). */
+   AdaptiveSolver._first_event and EventScanner.first_crossing). A fresh state first gets
+   its derivatives and event values at (t, y), as a new Python integration does. */
 int cosim_dopri_run(const tableau_t *tb, const model_t *m, dopri_state_t *st)
 {
     if (!valid(m))
         return RUN_BAD_MODEL;
     int n = m->n_states, ne = m->n_events;
+    if (st->fresh) {
+        rates(m, st->t, st->y, st->f);
+        if (ne > 0)
+            events(m, st->t, st->y, st->g);
+        st->fresh = 0;
+    }
     double k[STAGES][MAX_STATES], y_new[MAX_STATES], g_new[MAX_EVENTS];
     while (st->t < st->t_bound) {
         double t = st->t;
