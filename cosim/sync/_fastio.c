@@ -28,12 +28,16 @@
 #define FIO_MAX_DEVICES 8
 
 #define KIND_PYTHON 0
-#define KIND_DAC_DR 1
+#define KIND_DAC_DR 1               /* writes */
 #define KIND_ADC_CR 2
+#define KIND_W1C 3
+#define KIND_ADC_DR 1               /* reads */
+#define KIND_ADC_SR 2
 
 #define ADC_CR_EN 0x1u
 #define ADC_CR_START 0x2u
 #define ADC_CR_SCAN 0x8u
+#define ADC_SR_EOC 0x1u
 #define ADC_SR_BUSY 0x2u
 
 typedef int (*reg_read_fn)(void *uc, int regid, void *value);
@@ -98,14 +102,21 @@ typedef struct {
     uint64_t conversion_cycles, start_cycle;
     double start_volts;
     int32_t sources[8];                 /* plant output per channel, -1: not native */
+    uint32_t dr, reserved;              /* DR's value (the last result) */
 } fio_adc;
+
+/* A write-one-to-clear status register whose clears wait here until Python looks. */
+typedef struct {
+    uint32_t pending_clear, reserved;
+} fio_w1c;
 
 typedef struct {
     fio_state *state;
     uint64_t page;                      /* the page's address */
     py_read_fn py_read;
     py_write_fn py_write;
-    uint8_t kind[FIO_WORDS_PER_PAGE];
+    uint8_t kind[FIO_WORDS_PER_PAGE];   /* what serves a write of each word */
+    uint8_t read_kind[FIO_WORDS_PER_PAGE];
     uint8_t slot[FIO_WORDS_PER_PAGE];
     void *devices[FIO_MAX_DEVICES];
 } fio_region;
@@ -114,6 +125,7 @@ uint64_t fio_sizeof_state(void) { return sizeof(fio_state); }
 uint64_t fio_sizeof_dac(void) { return sizeof(fio_dac); }
 uint64_t fio_sizeof_adc(void) { return sizeof(fio_adc); }
 uint64_t fio_sizeof_region(void) { return sizeof(fio_region); }
+uint64_t fio_sizeof_w1c(void) { return sizeof(fio_w1c); }
 
 int fio_init(fio_state *s)
 {
@@ -384,9 +396,22 @@ static int adc_write_cr(fio_state *s, fio_adc *adc, uint32_t address, uint32_t v
 
 /* --- Unicorn's callbacks ---------------------------------------------------------- */
 
+/* Reads have no side effect on the plant and need no exact instant: DR (which clears
+ * EOC) and SR of an ADC. */
 uint64_t fio_mmio_read(void *uc, uint64_t offset, unsigned size, void *user)
 {
     fio_region *region = user;
+    uint32_t word = (uint32_t)(offset >> 2) & (FIO_WORDS_PER_PAGE - 1);
+    uint8_t kind = region->read_kind[word];
+    if (kind != KIND_PYTHON && size == 4 && !(offset & 3)) {
+        fio_adc *adc = region->devices[region->slot[word]];
+        region->state->native_accesses++;
+        if (kind == KIND_ADC_DR) {
+            adc->sr &= ~ADC_SR_EOC;
+            return adc->dr;
+        }
+        return adc->sr;
+    }
     region->state->python_accesses++;
     return region->py_read(uc, offset, size, NULL);
 }
@@ -397,15 +422,20 @@ void fio_mmio_write(void *uc, uint64_t offset, unsigned size, uint64_t value, vo
     fio_state *s = region->state;
     uint32_t word = (uint32_t)(offset >> 2) & (FIO_WORDS_PER_PAGE - 1);
     uint8_t kind = region->kind[word];
-    if (kind != KIND_PYTHON && size == 4 && !(offset & 3) && s->plant_ok &&
-        !s->replay_pending) {
-        uint32_t address = (uint32_t)(region->page + offset);
+    if (kind != KIND_PYTHON && size == 4 && !(offset & 3)) {
         void *device = region->devices[region->slot[word]];
         int served = 0;
-        if (kind == KIND_DAC_DR)
-            served = dac_write_dr(s, device, address, (uint32_t)value);
-        else if (kind == KIND_ADC_CR)
-            served = adc_write_cr(s, device, address, (uint32_t)value);
+        if (kind == KIND_W1C) {
+            /* Untimed, and no replay is ever of it: the clear waits for Python. */
+            ((fio_w1c *)device)->pending_clear |= (uint32_t)value;
+            served = 1;
+        } else if (s->plant_ok && !s->replay_pending) {
+            uint32_t address = (uint32_t)(region->page + offset);
+            if (kind == KIND_DAC_DR)
+                served = dac_write_dr(s, device, address, (uint32_t)value);
+            else if (kind == KIND_ADC_CR)
+                served = adc_write_cr(s, device, address, (uint32_t)value);
+        }
         if (served) {
             s->native_accesses++;
             return;

@@ -26,7 +26,9 @@ from cosim.iss.access_locator import register_id
 from cosim.iss.cpu import Cpu
 from cosim.iss.peripherals.adc import Adc
 from cosim.iss.peripherals.dac import Dac
+from cosim.iss.peripherals.timer import SR, BasicTimer
 from cosim.iss.raw_callbacks import NativeMmio
+from cosim.iss.system.registers import Access
 from cosim.iss.timing.clock import ClockState
 from cosim.iss.timing.cost_model import BlockFlags
 from cosim.iss.unicorn_calls import address_of, engine_handle
@@ -36,7 +38,8 @@ from cosim.sync.ports import PlantInputPort, PlantOutputPort
 MAX_CANDIDATES = 8  # as _fastio.c's FIO_MAX_CANDIDATES
 WORDS_PER_PAGE = 1024
 MAX_DEVICES = 8
-KIND_DAC_DR, KIND_ADC_CR = 1, 2
+KIND_DAC_DR, KIND_ADC_CR, KIND_W1C = 1, 2, 3  # what serves a write
+KIND_ADC_DR, KIND_ADC_SR = 1, 2  # what serves a read
 _IT_BLOCK = int(BlockFlags.IT_BLOCK)
 
 
@@ -64,7 +67,14 @@ class FastIoAdc(ctypes.Structure):
         ("conversion_cycles", ctypes.c_uint64), ("start_cycle", ctypes.c_uint64),
         ("start_volts", ctypes.c_double),
         ("sources", ctypes.c_int32 * 8),
+        ("dr", ctypes.c_uint32), ("reserved", ctypes.c_uint32),
     )
+
+
+class FastIoW1c(ctypes.Structure):
+    """``fio_w1c`` of _fastio.c: the clears of a status register, waiting for Python."""
+
+    _fields_ = (("pending_clear", ctypes.c_uint32), ("reserved", ctypes.c_uint32))
 
 
 class FastIoRegion(ctypes.Structure):
@@ -73,7 +83,9 @@ class FastIoRegion(ctypes.Structure):
     _fields_ = (
         ("state", ctypes.c_void_p), ("page", ctypes.c_uint64),
         ("py_read", ctypes.c_void_p), ("py_write", ctypes.c_void_p),
-        ("kind", ctypes.c_uint8 * WORDS_PER_PAGE), ("slot", ctypes.c_uint8 * WORDS_PER_PAGE),
+        ("kind", ctypes.c_uint8 * WORDS_PER_PAGE),
+        ("read_kind", ctypes.c_uint8 * WORDS_PER_PAGE),
+        ("slot", ctypes.c_uint8 * WORDS_PER_PAGE),
         ("devices", ctypes.c_void_p * MAX_DEVICES),
     )
 
@@ -89,7 +101,8 @@ class _Candidate(ctypes.Structure):
 
 
 def _check_layouts(library: ctypes.CDLL) -> None:
-    for name, structure in (("dac", FastIoDac), ("adc", FastIoAdc), ("region", FastIoRegion)):
+    for name, structure in (("dac", FastIoDac), ("adc", FastIoAdc), ("region", FastIoRegion),
+                            ("w1c", FastIoW1c)):
         if getattr(library, f"fio_sizeof_{name}")() != ctypes.sizeof(structure):
             raise RuntimeError(f"_fastio.c and FastIo{name.title()} disagree on the layout")
 
@@ -139,7 +152,8 @@ class FastIo:
             self._regions[page] = region
         return region
 
-    def _claim(self, device: Any, record: ctypes.Structure, offset: int, kind: int) -> None:
+    def _claim(self, device: Any, record: ctypes.Structure, offset: int, kind: int,
+               read_kind: int = 0) -> None:
         address = device.base + offset
         page = address & ~(WORDS_PER_PAGE * 4 - 1)
         region = self._region(page)
@@ -150,12 +164,14 @@ class FastIo:
         region.devices[slot] = ctypes.addressof(record)
         word = (address - page) >> 2
         region.kind[word] = kind
+        region.read_kind[word] = read_kind
         region.slot[word] = slot
         self._kept.append(record)
 
     def serve(self, device: Any) -> None:
         """Serve ``device``'s hot registers natively when it is a fault-free DAC driving
-        the native plant, or an ADC (its channels reading the native plant, or not)."""
+        the native plant (DR writes), an ADC (CR starts of channels reading the native
+        plant, SR and DR reads) or a timer (SR clears)."""
         if isinstance(device, Dac) and not device.has_faults:
             sink = device.sink
             if isinstance(sink, PlantInputPort) and sink.runner is self._runner:
@@ -165,7 +181,8 @@ class FastIo:
                 device.native = dac
                 self.dacs.append(device)
                 self._claim(device, dac, 0x04, KIND_DAC_DR)
-        elif isinstance(device, Adc) and 0 < len(device.sources) <= 8:
+        elif isinstance(device, Adc) and 0 < len(device.sources) <= 8 and \
+                device.bank.registers[0x10].access is Access.RO:
             adc = FastIoAdc(native_ok=1, channels=len(device.sources),
                             conversion_cycles=device.conversion_cycles)
             for channel, source in enumerate(device.sources):
@@ -175,6 +192,12 @@ class FastIo:
             device.serve_natively(adc)
             self.adcs.append(device)
             self._claim(device, adc, 0x00, KIND_ADC_CR)
+            self._claim(device, adc, 0x04, 0, KIND_ADC_SR)
+            self._claim(device, adc, 0x10, 0, KIND_ADC_DR)
+        elif isinstance(device, BasicTimer):
+            status = FastIoW1c()
+            device.native = status
+            self._claim(device, status, SR, KIND_W1C)
 
     def native_pages(self, page: int) -> NativeMmio | None:
         """The C callbacks and region record of ``page``, when a served device lives

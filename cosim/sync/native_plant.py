@@ -121,12 +121,9 @@ class _Listeners(list[Callable[[int], None]]):
     """``on_commit``: while it is empty, the native peripherals may advance the plant
     themselves (nobody needs to see each synchronisation)."""
 
-    def __init__(self, state: FastIoState) -> None:
+    def __init__(self, changed: Callable[[], None]) -> None:
         super().__init__()
-        self._state = state
-
-    def _changed(self) -> None:
-        self._state.plant_ok = 0 if self else 1
+        self._changed = changed
 
     def append(self, listener: Callable[[int], None]) -> None:
         """Add a listener (the native peripherals then leave the plant to Python)."""
@@ -149,7 +146,9 @@ class NativeLinearRunner(PlantRunner):
 
     Same interface and behaviour as PlantRunner for the plants
     :func:`native_plant_eligible` accepts; ``native`` is the shared state the native
-    peripherals advance too.
+    peripherals advance too. A plant that gains events later (a debugger's physics
+    watchpoint wraps it) hands the runner back to PlantRunner's Python code for good,
+    from the state it had reached.
     """
 
     def __init__(self, plant: Plant, solver: ZohSolver, clock_hz: int,
@@ -176,9 +175,42 @@ class NativeLinearRunner(PlantRunner):
         self.native.fill = ctypes.cast(self._fill, ctypes.c_void_p).value
         if library.fio_init(self._pointer) != 0:
             raise MemoryError("the native plant's caches could not be allocated")
+        self._python: dict[str, Any] | None = None  # the state, once Python holds it
+        self._native_plant = plant
         super().__init__(plant, solver, clock_hz, scheduler, lookahead_cycles=lookahead_cycles)
-        self.on_commit = _Listeners(self.native)
-        self.native.plant_ok = 1
+        self.on_commit = _Listeners(self._update_plant_ok)
+        self._update_plant_ok()
+
+    def _update_plant_ok(self) -> None:
+        # The native peripherals may advance the plant while nobody watches each sync.
+        self.native.plant_ok = 0 if self.on_commit or self._python is not None else 1
+
+    def _to_python(self) -> None:
+        """Hold the state in Python from now on (PlantRunner's own code runs)."""
+        if self._python is not None:
+            return
+        cycles = int(self.native.cycles)
+        self._python = {"state": np.array(self.native.x[: self._n]),
+                        "inputs": np.array(self.native.u[: self._m]),
+                        "cycles": cycles, "time_s": cycles / self._clock_hz,
+                        "syncs": int(self.native.syncs)}
+        self._update_plant_ok()
+
+    @property
+    def plant(self) -> Any:
+        """The plant (another one than the native plant moves the runner to Python)."""
+        return self._plant
+
+    @plant.setter
+    def plant(self, plant: Any) -> None:
+        self._plant = plant
+        if plant is not getattr(self, "_native_plant", plant):
+            self._to_python()
+
+    def connect_event(self, name: str, sink: Callable[[int, bool], None]) -> None:
+        """Call ``sink(cycle, level)`` at each crossing of plant event ``name``."""
+        self._to_python()
+        super().connect_event(name, sink)
 
     def __del__(self) -> None:
         library = getattr(self, "_lib", None)
@@ -205,10 +237,16 @@ class NativeLinearRunner(PlantRunner):
     @property
     def state(self) -> np.ndarray:
         """The plant state at the committed instant (a copy)."""
+        if self._python is not None:
+            held: np.ndarray = self._python["state"]
+            return held
         return np.array(self.native.x[: self._n])
 
     @state.setter
     def state(self, value: Any) -> None:
+        if self._python is not None:
+            self._python["state"] = value
+            return
         values = np.asarray(value, dtype=float)
         for k in range(self._n):
             self.native.x[k] = float(values[k])
@@ -216,10 +254,16 @@ class NativeLinearRunner(PlantRunner):
     @property
     def inputs(self) -> np.ndarray:
         """The held inputs (a copy)."""
+        if self._python is not None:
+            held: np.ndarray = self._python["inputs"]
+            return held
         return np.array(self.native.u[: self._m])
 
     @inputs.setter
     def inputs(self, value: Any) -> None:
+        if self._python is not None:
+            self._python["inputs"] = value
+            return
         values = np.asarray(value, dtype=float)
         for k in range(self._m):
             self.native.u[k] = float(values[k])
@@ -227,34 +271,51 @@ class NativeLinearRunner(PlantRunner):
     @property
     def cycles(self) -> int:
         """The committed instant, in cycles."""
+        if self._python is not None:
+            return int(self._python["cycles"])
         return int(self.native.cycles)
 
     @cycles.setter
     def cycles(self, value: int) -> None:
+        if self._python is not None:
+            self._python["cycles"] = value
+            return
         self.native.cycles = value
 
     @property
     def time_s(self) -> float:
-        """The committed instant, in seconds."""
+        """The committed instant, in seconds (mid-interval at an event, in Python)."""
+        if self._python is not None:
+            return float(self._python["time_s"])
         return self.native.cycles / self._clock_hz
 
     @time_s.setter
     def time_s(self, value: float) -> None:
-        pass  # derived from cycles, which reset and advance_to set
+        if self._python is not None:
+            self._python["time_s"] = value
+        # (natively it is derived from cycles, which reset and advance_to set)
 
     @property
     def syncs(self) -> int:
         """Synchronisations so far (native and Python)."""
+        if self._python is not None:
+            return int(self._python["syncs"])
         return int(self.native.syncs)
 
     @syncs.setter
     def syncs(self, value: int) -> None:
+        if self._python is not None:
+            self._python["syncs"] = value
+            return
         self.native.syncs = value
 
     # --- advancing ------------------------------------------------------------------
 
     def advance_to(self, cycles: int) -> None:
         """Integrate the plant to the instant of ``cycles`` with the inputs held."""
+        if self._python is not None:
+            super().advance_to(cycles)
+            return
         if cycles <= self.native.cycles:
             return
         if self._lib.fio_plant_advance(self._pointer, cycles) != 0:
@@ -265,6 +326,8 @@ class NativeLinearRunner(PlantRunner):
 
     def output_values(self) -> list[float]:
         """Every plant output at the committed instant (C x + D u, as the native path)."""
+        if self._python is not None:
+            return super().output_values()
         values = self._output_values
         if values is None:
             output = self._lib.fio_plant_output
@@ -274,6 +337,9 @@ class NativeLinearRunner(PlantRunner):
 
     def set_input(self, index: int, value: float, cycles: int) -> None:
         """Change input ``index`` at ``cycles`` (after advancing to that instant)."""
+        if self._python is not None:
+            super().set_input(index, value, cycles)
+            return
         self.advance_to(cycles)
         if self.native.u[index] == value:
             return

@@ -23,6 +23,7 @@ from cosim.analog.models.threshold_rc import ThresholdRc
 from cosim.analog.solvers import choose_solver
 from cosim.iss.peripherals.adc import Adc
 from cosim.iss.peripherals.dac import Dac
+from cosim.iss.peripherals.timer import BasicTimer
 from cosim.sync.native_plant import FASTIO_ENV_VAR, fastio_library, native_plant_eligible
 from cosim.sync.simulation import Simulation
 
@@ -65,9 +66,8 @@ def test_native_and_python_accesses_give_identical_runs(
     python = _loop(monkeypatch, "plant", control_loop)
     assert native.fastio is not None and python.fastio is None
     served, passed = native.fastio.counts()
-    # Two timed accesses a step natively (DAC DR, ADC CR), the ADC DR read in Python
-    # (TIM0's page is not a served one).
-    assert served >= 2 * 199 and passed >= 199
+    # Every access of a step natively: TIM0 SR, ADC DR, DAC DR (timed), ADC CR (timed).
+    assert served >= 4 * 199 and passed < 10
     assert _observed(native) == _observed(python)
 
 
@@ -110,20 +110,23 @@ def test_a_traced_plant_leaves_the_accesses_to_python(
         monkeypatch: pytest.MonkeyPatch, control_loop: Path) -> None:
     traced = _loop(monkeypatch, "1", control_loop, trace=["plant.v_out"])
     plain = _loop(monkeypatch, "plant", control_loop, trace=["plant.v_out"])
-    assert traced.fastio is not None and traced.fastio.counts()[0] == 0
+    # The timed accesses advance the plant, which the trace records: those go to Python.
+    assert traced.fastio is not None and traced.fastio.counts()[1] >= 2 * 199
     assert _observed(traced) == _observed(plain)
     assert traced.trace.get("plant.v_out").values().tolist() == \
         plain.trace.get("plant.v_out").values().tolist()
 
 
-def test_dac_faults_keep_the_write_in_python(monkeypatch: pytest.MonkeyPatch,
-                                             control_loop: Path) -> None:
-    monkeypatch.setenv(FASTIO_ENV_VAR, "1")
-    sim = Simulation("generic-m3", control_loop, RlcLowPass(), wiring=LOOP_WIRING,
-                     console=lambda _text: None)
-    dac = sim.devices["DAC0"]
-    assert isinstance(dac, Dac) and dac.native is not None
-    assert not dac.has_faults
+def test_registers_read_the_same_after_native_accesses(
+        monkeypatch: pytest.MonkeyPatch, control_loop: Path) -> None:
+    # What waits in the native records (SR clears, CR, DR) is what a debugger then sees.
+    native = _loop(monkeypatch, "1", control_loop, until_s=0.0123)
+    python = _loop(monkeypatch, "plant", control_loop, until_s=0.0123)
+    for name in ("TIM0", "ADC0", "DAC0"):
+        assert native.devices[name].dump(native.cycles) == \
+            python.devices[name].dump(python.cycles)
+    timer = native.devices["TIM0"]
+    assert isinstance(timer, BasicTimer) and timer.native is not None
 
 
 def test_native_rc_samples_match_the_closed_form(monkeypatch: pytest.MonkeyPatch,
@@ -161,3 +164,15 @@ def test_only_plain_linear_plants_are_held_natively() -> None:
     with_event = ThresholdRc()
     assert not native_plant_eligible(with_event, choose_solver(with_event, None))
     assert not native_plant_eligible(rlc, choose_solver(rlc, "rk4"))
+
+
+def test_a_dac_with_link_faults_is_not_served_natively() -> None:
+    from cosim.iss.peripherals.ports import UNCONNECTED
+    from cosim.iss.scheduler import CycleScheduler
+
+    def dac(**faults: Any) -> Dac:
+        return Dac("DAC0", 0x40002000, scheduler=CycleScheduler(), sink=UNCONNECTED, **faults)
+
+    assert not dac().has_faults
+    assert dac(drop_every=3).has_faults and dac(update_delay_cycles=5).has_faults
+    assert dac(drop_probability=0.1).has_faults and dac(settling_cycles=1).has_faults

@@ -14,8 +14,9 @@ Registers (offsets from the base):
   0x14 CONVTIME conversion time in CPU cycles (read-only)
   0x20+4n DATAn last result of channel n
 
-A single-mode conversion start can be served natively (:mod:`cosim.sync.fastio` sets
-``native``): SR and CHSEL then live in the native record, and a start it made (cycle,
+A single-mode conversion start, and SR and DR reads, can be served natively
+(:mod:`cosim.sync.fastio` sets ``native``): SR, CHSEL and a copy of DR then live in the
+native record, and a start it made (cycle,
 channel, volts sampled) waits there until :meth:`flush_native` schedules its end of
 conversion, which the scheduler and every Python access do first.
 """
@@ -117,6 +118,7 @@ class Adc(RegisterDevice):
     def serve_natively(self, native: Any) -> None:
         """Keep SR and CHSEL in ``native`` (a FastIoAdc) from now on."""
         native.sr, native.chsel = self.sr, self.bank.values[0x08]
+        native.dr = self.bank.values[0x10]
         self._registers = self.native = native
 
     def flush_native(self) -> None:
@@ -172,7 +174,7 @@ class Adc(RegisterDevice):
         self._pending = None
         self._rng = np.random.default_rng(self._seed)
         if self.native is not None:
-            self.native.start_pending = self.native.cr_dirty = 0
+            self.native.start_pending = self.native.cr_dirty = self.native.dr = 0
         self.sr = 0
         self._registers.chsel = 0
         self.results = [0] * len(self.sources)
@@ -231,6 +233,8 @@ class Adc(RegisterDevice):
             self.sr |= SR_OVR
         self.results[channel] = code
         self.bank.values[0x10] = code
+        if self.native is not None:
+            self.native.dr = code
         self.sr |= SR_EOC
         interrupt = bool(self._cr & CR_EOCIE)
         if self._sequence:

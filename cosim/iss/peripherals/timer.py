@@ -15,9 +15,16 @@ at PSC 0, the channel is a one-write alarm with cycle resolution.
 
 Registers: 0x00 CR EN(0); 0x04 PSC; 0x08 ARR; 0x0C CNT (timed read/write);
 0x10 SR UIF(0) CC1IF(1), write 1 to clear; 0x14 DIER UIE(0) CC1IE(1); 0x18 CCR1 (timed).
+
+An SR clear can be served natively (:mod:`cosim.sync.fastio` sets ``native``): the
+bits cleared wait in the native record until :meth:`flush_native` applies them, which
+every Python access and every flag the timer sets do first (clears and sets keep their
+order).
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 from cosim.iss.peripherals.device import IrqLine, RegisterDevice
 from cosim.iss.scheduler import CycleScheduler, ScheduledEvent
@@ -45,7 +52,30 @@ class BasicTimer(RegisterDevice):
         self._match: ScheduledEvent | None = None
         self.updates: list[int] = []  # cycles of update events
         self.matches: list[int] = []  # cycles of compare matches
+        self.native: Any = None  # a FastIoW1c while the native path serves SR clears
         super().__init__(name, base)
+
+    def flush_native(self) -> None:
+        """Apply the SR clears the native path took."""
+        native = self.native
+        if native is not None and native.pending_clear:
+            self.bank.values[SR] &= ~native.pending_clear
+            native.pending_clear = 0
+
+    def read(self, address: int, size_bytes: int, now_cycles: int) -> int:
+        """A software read."""
+        self.flush_native()
+        return super().read(address, size_bytes, now_cycles)
+
+    def peek(self, address: int, now_cycles: int) -> int:
+        """A register's value without read side effects."""
+        self.flush_native()
+        return super().peek(address, now_cycles)
+
+    def dump(self, now_cycles: int) -> list[tuple[str, int, int]]:
+        """``(register, address, value)`` of every readable register."""
+        self.flush_native()
+        return super().dump(now_cycles)
 
     def _build_bank(self) -> RegisterBank:
         return RegisterBank(self.name, self.base, [
@@ -67,6 +97,8 @@ class BasicTimer(RegisterDevice):
 
     def reset(self) -> None:
         """Stopped at 0."""
+        if self.native is not None:
+            self.native.pending_clear = 0
         super().reset()
         for event in (self._overflow, self._match):
             if event is not None:
@@ -97,6 +129,7 @@ class BasicTimer(RegisterDevice):
         """A software write. CR, PSC, ARR and CNT re-anchor the counter at the count it
         had, keeping the prescaler's phase; SR leaves the counting alone; DIER and CCR1
         re-plan the compare match."""
+        self.flush_native()
         offset = address - self.base
         if offset not in _COUNTING_REGISTERS:
             super().write(address, size_bytes, value, now_cycles)
@@ -130,6 +163,7 @@ class BasicTimer(RegisterDevice):
 
     def _on_overflow(self, cycle: int) -> None:
         self.updates.append(cycle)
+        self.flush_native()
         self.bank.values[SR] |= SR_UIF
         if self.bank.values[DIER] & DIER_UIE and self._irq is not None:
             self._irq.pend()
@@ -175,6 +209,7 @@ class BasicTimer(RegisterDevice):
 
     def _on_match(self, cycle: int) -> None:
         self.matches.append(cycle)
+        self.flush_native()
         self.bank.values[SR] |= SR_CC1IF
         if self._irq is not None:
             self._irq.pend()
