@@ -124,6 +124,11 @@ def test_native_false_takes_python_and_native_true_needs_a_kernel() -> None:
                                                       np.ones(1), 1e-3)
 
 
+def test_native_is_a_dopri5_option() -> None:
+    with pytest.raises(ValueError, match="native=True needs DOPRI5"):
+        AdaptiveSolver("LSODA", native=True)
+
+
 def test_cosim_native_plant_0_selects_python(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("COSIM_NATIVE_PLANT", "0")
     assert not native.available()

@@ -150,6 +150,8 @@ class AdaptiveSolver:
             raise ValueError(f"unknown method {method!r}; choose one of {', '.join(_METHODS)}")
         if stiff and canonical not in _STIFF:
             raise ValueError(f"stiff=True needs LSODA, Radau or BDF, not {canonical}")
+        if native and canonical != "DOPRI5":
+            raise ValueError(f"native=True needs DOPRI5, not {canonical}")
         self.method = canonical
         self.rtol = rtol
         self.atol = atol
