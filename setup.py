@@ -39,5 +39,11 @@ setup(
             extra_compile_args=["-O3", "-std=c99", "-ffp-contract=off"],
             optional=True,  # without a compiler the plant and peripherals stay in Python
         ),
+        Extension(
+            "cosim.iss._fastreturn",
+            sources=["cosim/iss/_fastreturn.c"],
+            extra_compile_args=["-O3", "-std=c99"],
+            optional=True,  # without a compiler every exception return stays in Python
+        ),
     ]
 )

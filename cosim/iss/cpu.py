@@ -39,6 +39,7 @@ from cosim.iss.exception_engine import (
     StackingError,
     is_exc_return,
 )
+from cosim.iss.fast_return import fast_return_for
 from cosim.iss.faults import CpuFault, FaultInfo, FaultKind
 from cosim.iss.memory_map import MemoryMap
 from cosim.iss.mmio_access import MmioAccesses
@@ -103,7 +104,8 @@ class Cpu:
         self.semihosting = Semihosting(self.uc, write, board.clock_hz, lambda: self.clock.cycles)
 
         self.callbacks = RawCallbacks(self.uc)
-        self.callbacks.add_interrupt_hook(self._on_interrupt)
+        self.fast_return = fast_return_for(self) if native else None
+        self.callbacks.add_interrupt_hook(self._on_interrupt, self.fast_return)
         self.uc.hook_add(UC_HOOK_INSN_INVALID, self._on_invalid_instruction)
         self.memory.add_memory_hook(
             UC_HOOK_MEM_READ_UNMAPPED | UC_HOOK_MEM_WRITE_UNMAPPED | UC_HOOK_MEM_FETCH_UNMAPPED
@@ -113,7 +115,7 @@ class Cpu:
         self._core_registers = RegisterBatch(self.uc, _REGISTER_IDS)
         self._pc = CoreRegister(self.uc, arm.UC_ARM_REG_PC)
         self.mmio = MmioAccesses(self.uc, self.bus, self.clock, self.scheduler, self.scs,
-                                 self._pc, self._stop_run)
+                                 self._pc, self._stop_run, self.fast_return)
         self.attach(self.scs)
         self._sp_register = CoreRegister(self.uc, arm.UC_ARM_REG_SP)
         self._reset_registers = RegisterBatch(self.uc, [
@@ -418,10 +420,12 @@ class Cpu:
         error: UcError | None = None
         # An exact stop or a counted step must end this run where planned.
         self._running_exact = until != self._no_until or count != 0
+        self.callbacks.prepare_native(self._running_exact)
         try:
             self.uc.emu_start(pc | 1, until, count=count)
-            self.callbacks.raise_error()
+            self.callbacks.raise_error()  # (the native returns applied first)
         except UcError as raised:
+            self.callbacks.flush_native()
             error = raised
         # Read as an enum only when set: the conversion costs more than the stop's test.
         reason = clock.take_stop_reason() if clock.state.stop_reason else StopReason.NONE

@@ -201,6 +201,18 @@ class ExceptionEngine:
         """Whether frames are stacked and popped by the native helper."""
         return self._native is not None
 
+    def native_frames(self) -> Any:
+        """The loaded _frames library, or None (frames in Python)."""
+        return self._native
+
+    def native_frame_config_address(self) -> int:
+        """The address of the frame configuration the native helper is called with."""
+        return int(self._native_pointers[1])
+
+    def valid_returns(self) -> frozenset[int]:
+        """The EXC_RETURN values this core accepts."""
+        return self._valid_returns
+
     def _frame_config(self) -> NativeFrameConfig:
         sram = self._board.sram
         config = NativeFrameConfig(

@@ -39,7 +39,7 @@ class MmioAccesses:
 
     def __init__(self, uc: Any, bus: PeripheralBus, clock: CycleClock,
                  scheduler: CycleScheduler, scs: SystemControlSpace, pc: CoreRegister,
-                 stop: Callable[[FaultInfo | None], None]) -> None:
+                 stop: Callable[[FaultInfo | None], None], fast_return: Any = None) -> None:
         self._uc = uc
         self._bus = bus
         self._clock = clock
@@ -58,6 +58,10 @@ class MmioAccesses:
         self._replay_cycles = 0
         self._alignment_hook: int | None = None
         self._routes: dict[int, Route] = {}
+        # The native return hook (cosim.iss.fast_return): its returns are applied before
+        # any access, which may look at the exceptions' state.
+        self._fast_return = fast_return
+        self._returned = fast_return.state if fast_return is not None else None
 
     # --- the CPU's side -------------------------------------------------------------
 
@@ -113,6 +117,8 @@ class MmioAccesses:
 
     def on_read(self, offset: int, size: int, page: int) -> int:
         """A load from a peripheral page: the value loaded."""
+        if self._returned is not None and self._returned.returned_count:
+            self._fast_return.flush()
         address = page + offset
         route = self._routes.get(address) or self._route(address)
         device = route[0]
@@ -131,9 +137,13 @@ class MmioAccesses:
 
     def on_write(self, offset: int, size: int, value: int, page: int) -> None:
         """A store to a peripheral page."""
+        if self._returned is not None and self._returned.returned_count:
+            self._fast_return.flush()
         address = page + offset
         route = self._routes.get(address) or self._route(address)
         device = route[0]
+        if device is self._scs and self._fast_return is not None:
+            self._fast_return.disable()  # (sleep-on-exit, priorities: Python decides)
         if device is None:
             self._unmapped(True, address)
             return

@@ -42,6 +42,8 @@ class RawCallbacks:
         self._handle = engine_handle(uc)
         self._kept: list[Any] = []  # libunicorn holds only the C pointers
         self.error: BaseException | None = None
+        self._interrupt: InterruptHook = lambda _number: None
+        self._native: Any = None  # the native interrupt hook's Python side (a FastReturn)
 
     def _fail(self, error: BaseException) -> None:
         if self.error is None:
@@ -86,15 +88,24 @@ class RawCallbacks:
             raise UcError(status)
         self._kept += [read_pointer, write_pointer]
 
-    def add_interrupt_hook(self, hook: InterruptHook) -> None:
-        """Call ``hook(number)`` at every interrupt Unicorn raises (SVC, BKPT, EXC_RETURN)."""
-        fail = self._fail
+    def add_interrupt_hook(self, hook: InterruptHook, native: Any = None) -> None:
+        """Call ``hook(number)`` at every interrupt Unicorn raises (SVC, BKPT, EXC_RETURN).
+
+        With ``native`` (a FastReturn: its C ``hook`` and its ``state`` record), Unicorn
+        calls the C hook, which serves what it can and calls back for the rest; the
+        record's own Python hook then calls :meth:`guarded_interrupt`."""
+        self._interrupt = hook
+        if native is not None:
+            status, _handle = hook_add_on_every_address(
+                self._uc, UC_HOOK_INTR, native.hook,
+                ctypes.c_void_p(ctypes.addressof(native.state)))
+            if status != 0:
+                raise UcError(status)
+            self._native = native
+            return
 
         def on_interrupt(_uc: object, number: int, _user: object) -> None:
-            try:
-                hook(number)
-            except BaseException as error:  # raised again after emu_start
-                fail(error)
+            self.guarded_interrupt(number)
 
         pointer = _HOOK_INTR(on_interrupt)
         status, _handle = hook_add_on_every_address(self._uc, UC_HOOK_INTR, pointer, None)
@@ -102,8 +113,29 @@ class RawCallbacks:
             raise UcError(status)
         self._kept.append(pointer)
 
+    def guarded_interrupt(self, number: int) -> None:
+        """The interrupt hook, with the callbacks' guard: an exception is kept and stops."""
+        try:
+            self._interrupt(number)
+        except BaseException as error:  # raised again after emu_start
+            self._fail(error)
+
+    def prepare_native(self, exact: bool) -> None:
+        """Before a run (``exact``: it must end at a planned address or count): tell the
+        native interrupt hook what it may do."""
+        if self._native is not None:
+            self._native.prepare(exact)
+
+    def flush_native(self) -> None:
+        """After a run: apply what the native interrupt hook did."""
+        if self._native is not None:
+            self._native.flush()
+
     def raise_error(self) -> None:
-        """Raise (and forget) the first exception a callback raised since the last call."""
+        """Apply what the native interrupt hook did, then raise (and forget) the first
+        exception a callback raised since the last call."""
+        if self._native is not None:
+            self._native.flush()
         error = self.error
         if error is not None:
             self.error = None

@@ -10,7 +10,8 @@ run, the trace), so both paths give the same bits. M itself is built by
 :class:`ZohDiscretisation` at h = cycles / clock_hz, once per interval length.
 
 ``COSIM_FASTIO`` chooses: ``1`` (default) the native plant and peripherals, ``plant`` the
-native plant with every access in Python, ``0`` neither (the ZOH solver in Python).
+native plant with every access in Python, ``0`` neither (the ZOH solver in Python, and
+every exception return in Python too: :mod:`cosim.iss.fast_return`).
 """
 
 from __future__ import annotations
@@ -26,11 +27,11 @@ import numpy as np
 from cosim.analog.plant import Plant
 from cosim.analog.solvers.zoh import ZohSolver
 from cosim.analog.solvers.zoh_discretisation import ZohDiscretisation
+from cosim.iss.fast_return import FASTIO_ENV_VAR
 from cosim.iss.scheduler import CycleScheduler
 from cosim.iss.unicorn_calls import native_helper
 from cosim.sync.plant_runner import PlantRunner
 
-FASTIO_ENV_VAR = "COSIM_FASTIO"
 MAX_STATES, MAX_INPUTS, MAX_OUTPUTS = 16, 8, 16  # as _fastio.c's FIO_MAX_*
 
 _PROTOTYPED: set[int] = set()  # the libraries (loaded once each) given their prototypes

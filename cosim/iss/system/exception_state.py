@@ -11,6 +11,7 @@ from __future__ import annotations
 import enum
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 
 class Exc(enum.IntEnum):
@@ -61,6 +62,9 @@ class ExceptionState:
     shcsr: int = 0
     # Called with (exception number, True on entry / False on exit) when someone traces.
     observer: Callable[[int, bool], None] | None = None
+    # The native return hook's record (cosim.iss.fast_return): a pend tells it to leave
+    # returns to Python for the rest of the run, a tail-chain may follow.
+    native_pending_flag: Any = None
 
     def reset(self) -> None:
         """Everything disabled, nothing pending or active, priorities 0."""
@@ -144,6 +148,8 @@ class ExceptionState:
     def pend(self, number: int) -> None:
         """Mark an exception pending."""
         self.pending.add(number)
+        if self.native_pending_flag is not None:
+            self.native_pending_flag.nothing_pending = 0
 
     def activate(self, number: int) -> None:
         """The exception is taken: pending becomes active."""

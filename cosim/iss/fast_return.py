@@ -1,0 +1,139 @@
+"""The common exception return in C, inside Unicorn's interrupt hook (``_fastreturn.c``).
+
+A handler's return costs a Python hook call per interrupt: the return itself (pop the
+frame, charge the cycles, settle the branch's penalty) is already native (_frames.c),
+but the hook, the checks and the bookkeeping around it are Python. When nothing is
+pending (no tail-chain), no debugger is attached, sleep-on-exit is off, profiling and
+exception observers are off and the run has no exact stop planned, the C hook does the
+return as :meth:`Cpu._return_in_hook` would and returns to Unicorn. The exception it
+took off the active list waits in the record until :meth:`FastReturn.flush` applies it,
+which every Python callback and the end of each run do first. Anything else calls the
+Python hook, unchanged. ``COSIM_CLOCK=python`` keeps every return in Python.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+from pathlib import Path
+from typing import Any
+
+from unicorn import arm_const as arm
+from unicorn.unicorn_py3.unicorn import uclib
+
+from cosim.iss.timing.clock import ClockState
+from cosim.iss.unicorn_calls import address_of, engine_handle, native_helper
+
+MAX_RETURNED = 16  # as _fastreturn.c's FAST_MAX_RETURNED
+# "0" keeps every native fast path off: this hook, and cosim.sync's plant and peripherals.
+FASTIO_ENV_VAR = "COSIM_FASTIO"
+_PYTHON_HOOK = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_uint32, ctypes.c_void_p)
+
+
+class FastReturnState(ctypes.Structure):
+    """``fast_return`` of _fastreturn.c, field for field."""
+
+    _fields_ = (
+        ("uc", ctypes.c_void_p), ("reg_read", ctypes.c_void_p),
+        ("fr_return", ctypes.c_void_p), ("frame_config", ctypes.c_void_p),
+        ("python", ctypes.c_void_p), ("clock_cycles", ctypes.c_void_p),
+        ("pending_penalty", ctypes.c_void_p), ("fallthrough_address", ctypes.c_void_p),
+        ("stop_flags", ctypes.c_void_p),
+        ("pc_id", ctypes.c_int32), ("xpsr_id", ctypes.c_int32),
+        ("enabled", ctypes.c_uint32), ("nothing_pending", ctypes.c_uint32),
+        ("active_count", ctypes.c_uint32), ("return_cycles", ctypes.c_uint32),
+        ("valid_count", ctypes.c_uint32), ("valid_returns", ctypes.c_uint32 * 8),
+        ("returned_count", ctypes.c_uint32), ("returned", ctypes.c_uint32 * MAX_RETURNED),
+        ("frame_out", ctypes.c_uint32), ("reserved", ctypes.c_uint32),
+        ("served", ctypes.c_uint64),
+    )
+
+
+def fast_return_library() -> ctypes.CDLL | None:
+    """The built _fastreturn library, or None."""
+    library = native_helper(Path(__file__).resolve().parent, "_fastreturn")
+    if library is not None:
+        library.fast_return_sizeof.restype = ctypes.c_uint64
+        if library.fast_return_sizeof() != ctypes.sizeof(FastReturnState):
+            raise RuntimeError("_fastreturn.c and FastReturnState disagree on the layout")
+    return library
+
+
+class FastReturn:
+    """The native interrupt hook of one CPU and its Python side."""
+
+    def __init__(self, cpu: Any, library: ctypes.CDLL, frames: Any) -> None:
+        self._cpu = cpu
+        self._library = library
+        engine = cpu.engine
+        self._exceptions = engine.state
+        state = self.state = FastReturnState()
+        clock_state = cpu.clock.state
+        base = ctypes.addressof(clock_state)
+        state.uc = engine_handle(cpu.uc).value
+        state.reg_read = address_of(uclib.uc_reg_read)
+        state.fr_return = ctypes.cast(frames.fr_return, ctypes.c_void_p).value
+        state.frame_config = engine.native_frame_config_address()
+        state.clock_cycles = base + ClockState.cycles.offset
+        state.pending_penalty = base + ClockState.pending_penalty.offset
+        state.fallthrough_address = base + ClockState.fallthrough_address.offset
+        state.stop_flags = base + ClockState.stop_flags.offset
+        state.pc_id, state.xpsr_id = arm.UC_ARM_REG_PC, arm.UC_ARM_REG_XPSR
+        state.return_cycles = engine.costs.return_cycles
+        valid = sorted(engine.valid_returns())
+        state.valid_count = len(valid)
+        state.valid_returns[: len(valid)] = valid
+        self._python_hook = _PYTHON_HOOK(self._on_python_interrupt)
+        state.python = ctypes.cast(self._python_hook, ctypes.c_void_p).value
+        self._kept = (clock_state, engine)  # what the record points into stays alive
+        self.hook = ctypes.cast(library.fast_interrupt_hook, ctypes.c_void_p)
+
+    def _on_python_interrupt(self, _uc: object, number: int, _user: object) -> None:
+        # The Python hook, through RawCallbacks' guard: its state current before it runs.
+        self.flush()
+        self._cpu.callbacks.guarded_interrupt(number)
+        self.state.active_count = len(self._exceptions.active)
+
+    def prepare(self, exact: bool) -> None:
+        """Before a run: whether it may return natively, and what Python knows now."""
+        cpu, exceptions = self._cpu, self._exceptions
+        state = self.state
+        state.enabled = int(not exact and cpu.debug is None and not cpu.clock.profiling
+                            and not cpu.scs.control.sleep_on_exit
+                            and exceptions.observer is None)
+        state.nothing_pending = int(not exceptions.pending)
+        state.active_count = len(exceptions.active)
+        exceptions.native_pending_flag = state
+
+    def disable(self) -> None:
+        """No more native returns in this run (a system register changed)."""
+        self.state.enabled = 0
+
+    def flush(self) -> None:
+        """Apply the returns the native hook made: off the active list, cycles counted."""
+        state = self.state
+        count = state.returned_count
+        if count:
+            deactivate = self._exceptions.deactivate
+            for k in range(count):
+                deactivate(state.returned[k])
+            state.returned_count = 0
+            self._cpu.clock.exception_cycles += count * state.return_cycles
+
+    def served(self) -> int:
+        """How many returns the native hook has made."""
+        return int(self.state.served)
+
+
+def fast_return_for(cpu: Any) -> FastReturn | None:
+    """The native return hook for ``cpu``: with the native clock and exception frames,
+    the library built and ``COSIM_FASTIO`` not 0; else None (every return in Python)."""
+    if os.environ.get(FASTIO_ENV_VAR, "1").strip().lower() in ("0", "off", "no", "false"):
+        return None
+    frames = cpu.engine.native_frames()
+    if frames is None or cpu.clock.kind != "native":
+        return None
+    library = fast_return_library()
+    if library is None:
+        return None
+    return FastReturn(cpu, library, frames)
