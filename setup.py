@@ -37,6 +37,7 @@ setup(
             sources=["cosim/sync/_fastio.c"],
             # No fused multiply-add: the plant's sums must round as written.
             extra_compile_args=["-O3", "-std=c99", "-ffp-contract=off"],
+            libraries=["m"],
             optional=True,  # without a compiler the plant and peripherals stay in Python
         ),
         Extension(

@@ -295,7 +295,7 @@ class Cpu:
             self._take_exceptions()
             if until_cycles is not None and now >= until_cycles:
                 return self._result(StopKind.CYCLE_LIMIT, None)
-            target = scheduler.next_cycle()
+            target = scheduler.next_cycle(self.sleeping)
             if until_cycles is not None and (target is None or until_cycles < target):
                 target = until_cycles
             if self.sleeping:

@@ -6,11 +6,13 @@ order they were scheduled. This is SimPy's rule, and it keeps runs deterministic
 
 from __future__ import annotations
 
+import ctypes
 import heapq
-import itertools
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
+
+_NO_DUE = 2**64 - 1  # native_due.due_cycle when no native event is due
 
 
 @dataclass(order=True)
@@ -34,29 +36,52 @@ class CycleScheduler:
 
     def __init__(self) -> None:
         self._heap: list[ScheduledEvent] = []
-        self._sequence = itertools.count()
-        # A native fast path may have started something whose events only ``prepare()``
-        # schedules: while ``native_pending.pending`` is set, it runs before any question.
+        # The order of events at one cycle; native code draws from it too (see below).
+        self.sequence_counter = ctypes.c_uint64(0)
+        # A native fast path (its state record) may have started something whose events
+        # only ``prepare()`` schedules: while ``native_pending.pending`` is set, it runs
+        # before any question. And it keeps one event itself (an ADC conversion ending in
+        # C) at ``due_cycle`` (priority 0, ``due_sequence``), run by ``complete_native()``
+        # in its turn; it pends no interrupt, so a sleeping core may sleep past it.
         self.native_pending: Any = None
         self.prepare: Callable[[], None] | None = None
+        self.complete_native: Callable[[], None] = lambda: None
 
     def schedule(
         self, cycle: int, action: Callable[[int], None], *, priority: int = 0, name: str = ""
     ) -> ScheduledEvent:
         """Call ``action(cycle)`` when the clock reaches ``cycle``; returns the handle."""
-        event = ScheduledEvent(cycle, priority, next(self._sequence), action, name)
+        counter = self.sequence_counter
+        sequence = counter.value
+        counter.value = sequence + 1
+        event = ScheduledEvent(cycle, priority, sequence, action, name)
         heapq.heappush(self._heap, event)
         return event
 
-    def next_cycle(self) -> int | None:
-        """The cycle of the earliest live event, or None when nothing is scheduled."""
+    def schedule_drawn(self, cycle: int, sequence: int, action: Callable[[int], None],
+                       name: str = "") -> ScheduledEvent:
+        """Schedule, at priority 0, an event whose ``sequence`` was drawn earlier (by
+        native code): it keeps its place among the events of its cycle."""
+        event = ScheduledEvent(cycle, 0, sequence, action, name)
+        heapq.heappush(self._heap, event)
+        return event
+
+    def next_cycle(self, waking: bool = False) -> int | None:
+        """The cycle of the earliest live event, or None when nothing is scheduled;
+        ``waking``: the earliest that can wake a sleeping core (the native event only
+        when nothing else is left)."""
         native = self.native_pending
         if native is not None and native.pending and self.prepare is not None:
             self.prepare()
         heap = self._heap
         while heap and heap[0].cancelled:
             heapq.heappop(heap)
-        return heap[0].cycle if heap else None
+        upcoming = heap[0].cycle if heap else None
+        if native is not None:
+            due = native.due_cycle
+            if due != _NO_DUE and (upcoming is None or (due < upcoming and not waking)):
+                return int(due)
+        return upcoming
 
     def fire_due(self, now_cycles: int) -> int:
         """Run every live event due at or before ``now_cycles``, in order; returns how many."""
@@ -65,12 +90,19 @@ class CycleScheduler:
             self.prepare()
         fired = 0
         heap = self._heap
-        while heap and heap[0].cycle <= now_cycles:
+        while True:
+            if native is not None and native.due_cycle <= now_cycles and (
+                    not heap or (native.due_cycle, 0, native.due_sequence)
+                    < (heap[0].cycle, heap[0].priority, heap[0].sequence)):
+                self.complete_native()  # its turn among the events of its cycle
+                fired += 1
+                continue
+            if not heap or heap[0].cycle > now_cycles:
+                return fired
             event = heapq.heappop(heap)
             if not event.cancelled:
                 event.action(event.cycle)
                 fired += 1
-        return fired
 
     def clear(self) -> None:
         """Drop every event."""

@@ -14,6 +14,7 @@
  * sum runs left to right, with no fused multiply-add (built with -ffp-contract=off).
  * Times are integer CPU cycles; no wall clock is read.
  */
+#include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
@@ -36,9 +37,16 @@
 
 #define ADC_CR_EN 0x1u
 #define ADC_CR_START 0x2u
+#define ADC_CR_CONT 0x4u
 #define ADC_CR_SCAN 0x8u
+#define ADC_CR_EOCIE 0x10u
+#define ADC_CR_EOSIE 0x20u
 #define ADC_SR_EOC 0x1u
 #define ADC_SR_BUSY 0x2u
+#define ADC_SR_OVR 0x4u
+#define ADC_SR_EOS 0x8u
+#define ADC_FULL_SCALE 4095.0
+#define NO_DUE UINT64_MAX
 
 typedef int (*reg_read_fn)(void *uc, int regid, void *value);
 typedef uint64_t (*py_read_fn)(void *uc, uint64_t offset, unsigned size, void *user);
@@ -81,6 +89,11 @@ typedef struct {
     plan_fn plan;
     uint32_t replay_pending, pending;   /* pending: a start for Python to schedule */
     uint64_t native_accesses, python_accesses;
+    /* A conversion that ends here, in C, with no interrupt: the scheduler's event order
+     * (cycle, priority 0, sequence drawn from its own counter) decides when. */
+    uint64_t *sequence_counter;
+    uint64_t due_cycle, due_sequence;   /* NO_DUE: none */
+    void *due_adc;
     /* owned by C */
     fio_m_slot *m_slots;
     double *m_storage;
@@ -102,7 +115,14 @@ typedef struct {
     uint64_t conversion_cycles, start_cycle;
     double start_volts;
     int32_t sources[8];                 /* plant output per channel, -1: not native */
-    uint32_t dr, reserved;              /* DR's value (the last result) */
+    uint32_t dr, quiet_ok;              /* DR's value; quiet_ok: no noise, may end in C */
+    double reference_V, offset_V;
+    uint32_t results[8];                /* DATAn */
+    /* (cycle sampled, channel, volts, code) of each conversion ended in C */
+    uint64_t *log_cycles;
+    uint32_t *log_channels, *log_codes;
+    double *log_volts;
+    uint64_t log_len, log_cap;
 } fio_adc;
 
 /* A write-one-to-clear status register whose clears wait here until Python looks. */
@@ -148,6 +168,18 @@ void fio_free(fio_state *s)
     s->m_slots = NULL;
     s->m_storage = NULL;
     s->plans = NULL;
+}
+
+void fio_adc_free(fio_adc *adc)
+{
+    free(adc->log_cycles);
+    free(adc->log_channels);
+    free(adc->log_codes);
+    free(adc->log_volts);
+    adc->log_cycles = NULL;
+    adc->log_channels = adc->log_codes = NULL;
+    adc->log_volts = NULL;
+    adc->log_len = adc->log_cap = 0;
 }
 
 void fio_dac_free(fio_dac *dac)
@@ -362,15 +394,46 @@ static int dac_write_dr(fio_state *s, fio_dac *dac, uint32_t address, uint32_t v
     return 1;
 }
 
+static int adc_log_room(fio_adc *adc)
+{
+    if (adc->log_len < adc->log_cap)
+        return 0;
+    uint64_t cap = adc->log_cap ? 2 * adc->log_cap : 256;
+    uint64_t *cycles = realloc(adc->log_cycles, cap * sizeof(uint64_t));
+    if (cycles == NULL)
+        return -1;
+    adc->log_cycles = cycles;
+    uint32_t *channels = realloc(adc->log_channels, cap * sizeof(uint32_t));
+    if (channels == NULL)
+        return -1;
+    adc->log_channels = channels;
+    uint32_t *codes = realloc(adc->log_codes, cap * sizeof(uint32_t));
+    if (codes == NULL)
+        return -1;
+    adc->log_codes = codes;
+    double *volts = realloc(adc->log_volts, cap * sizeof(double));
+    if (volts == NULL)
+        return -1;
+    adc->log_volts = volts;
+    adc->log_cap = cap;
+    return 0;
+}
+
 /* ADC CR: a conversion start samples its channel at the exact cycle of the store. */
 static int adc_write_cr(fio_state *s, fio_adc *adc, uint32_t address, uint32_t value)
 {
     uint32_t stored = value & 0x3Fu;
-    if (!adc->native_ok || stored & ADC_CR_SCAN || adc->channels == 0 || adc->start_pending)
-        return 0;
+    if (!adc->native_ok || stored & ADC_CR_SCAN || adc->channels == 0 || adc->start_pending ||
+        s->due_adc == adc)
+        return 0;  /* (a conversion ending in C: Python hands it to the scheduler first) */
     int starts = (stored & ADC_CR_START) && (stored & ADC_CR_EN) && !(adc->sr & ADC_SR_BUSY);
     uint32_t channel = adc->chsel % adc->channels;
     if (starts && adc->sources[channel] < 0)
+        return 0;
+    /* It ends in C when nothing at its end needs Python: no interrupt, no next start. */
+    int quiet = starts && adc->quiet_ok && s->due_cycle == NO_DUE &&
+                !(stored & (ADC_CR_CONT | ADC_CR_EOCIE | ADC_CR_EOSIE));
+    if (quiet && adc_log_room(adc) != 0)
         return 0;
     int64_t cycle = cycle_of_access(s, address, 1, value);
     if (cycle < 0)
@@ -382,16 +445,47 @@ static int adc_write_cr(fio_state *s, fio_adc *adc, uint32_t address, uint32_t v
     if (!starts)
         return 1;
     adc->sr |= ADC_SR_BUSY;
-    adc->start_pending = 1;
     adc->start_cycle = (uint64_t)cycle;
     adc->start_channel = channel;
     adc->start_volts = fio_plant_output(s, (uint32_t)adc->sources[channel]);
-    s->pending = 1;
-    /* The end of conversion is an event: stop the CPU there at the latest. */
     uint64_t done = (uint64_t)cycle + adc->conversion_cycles;
+    if (quiet) {
+        s->due_cycle = done;
+        s->due_sequence = (*s->sequence_counter)++;
+        s->due_adc = adc;
+    } else {
+        adc->start_pending = 1;
+        s->pending = 1;
+    }
+    /* The end of conversion is an event: stop the CPU there at the latest. */
     if (done < *s->deadline_cycles)
         *s->deadline_cycles = done;
     return 1;
+}
+
+/* End the conversion due in C, as Adc._complete does for a single conversion whose CR
+ * asks for no interrupt and no continuation. */
+void fio_complete_due(fio_state *s)
+{
+    fio_adc *adc = s->due_adc;
+    if (adc == NULL || s->due_cycle == NO_DUE)
+        return;
+    double scaled = (adc->start_volts + adc->offset_V) / adc->reference_V * ADC_FULL_SCALE;
+    double rounded = nearbyint(scaled);  /* ties to even, as Python's round */
+    uint32_t code = rounded <= 0.0 ? 0u : rounded >= ADC_FULL_SCALE ? 4095u : (uint32_t)rounded;
+    uint64_t k = adc->log_len++;  /* room was made at the start */
+    adc->log_cycles[k] = adc->start_cycle;
+    adc->log_channels[k] = adc->start_channel;
+    adc->log_volts[k] = adc->start_volts;
+    adc->log_codes[k] = code;
+    if (adc->sr & ADC_SR_EOC)
+        adc->sr |= ADC_SR_OVR;
+    adc->results[adc->start_channel] = code;
+    adc->dr = code;
+    adc->sr |= ADC_SR_EOC | ADC_SR_EOS;
+    adc->sr &= ~ADC_SR_BUSY;
+    s->due_cycle = NO_DUE;
+    s->due_adc = NULL;
 }
 
 /* --- Unicorn's callbacks ---------------------------------------------------------- */

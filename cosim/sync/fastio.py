@@ -67,7 +67,14 @@ class FastIoAdc(ctypes.Structure):
         ("conversion_cycles", ctypes.c_uint64), ("start_cycle", ctypes.c_uint64),
         ("start_volts", ctypes.c_double),
         ("sources", ctypes.c_int32 * 8),
-        ("dr", ctypes.c_uint32), ("reserved", ctypes.c_uint32),
+        ("dr", ctypes.c_uint32), ("quiet_ok", ctypes.c_uint32),
+        ("reference_V", ctypes.c_double), ("offset_V", ctypes.c_double),
+        ("results", ctypes.c_uint32 * 8),
+        ("log_cycles", ctypes.POINTER(ctypes.c_uint64)),
+        ("log_channels", ctypes.POINTER(ctypes.c_uint32)),
+        ("log_codes", ctypes.POINTER(ctypes.c_uint32)),
+        ("log_volts", ctypes.POINTER(ctypes.c_double)),
+        ("log_len", ctypes.c_uint64), ("log_cap", ctypes.c_uint64),
     )
 
 
@@ -133,13 +140,22 @@ class FastIo:
         self.dacs: list[Dac] = []
         cpu.mmio.native = state
         cpu.mmio.forget_native_code = self.forget_code
-        cpu.scheduler.native_pending = state
-        cpu.scheduler.prepare = self.flush
+        scheduler = cpu.scheduler
+        state.sequence_counter = ctypes.addressof(scheduler.sequence_counter)
+        self._kept.append(scheduler.sequence_counter)
+        scheduler.native_pending = state
+        scheduler.prepare = self.flush
+        complete = library.fio_complete_due
+        pointer = ctypes.addressof(state)
+        scheduler.complete_native = lambda: complete(pointer)
 
     def __del__(self) -> None:
         for dac in self.dacs:
             if dac.native is not None:
                 self._lib.fio_dac_free(ctypes.addressof(dac.native))
+        for adc in self.adcs:
+            if adc.native is not None:
+                self._lib.fio_adc_free(ctypes.addressof(adc.native))
 
     # --- set-up -------------------------------------------------------------------
 
@@ -184,12 +200,14 @@ class FastIo:
         elif isinstance(device, Adc) and 0 < len(device.sources) <= 8 and \
                 device.bank.registers[0x10].access is Access.RO:
             adc = FastIoAdc(native_ok=1, channels=len(device.sources),
-                            conversion_cycles=device.conversion_cycles)
+                            conversion_cycles=device.conversion_cycles,
+                            quiet_ok=int(not device.noise_V_rms),
+                            reference_V=device.reference_V, offset_V=device.offset_V)
             for channel, source in enumerate(device.sources):
                 native = isinstance(source, PlantOutputPort) and source.runner is self._runner
                 adc.sources[channel] = source.index if isinstance(source, PlantOutputPort) \
                     and native else -1
-            device.serve_natively(adc)
+            device.serve_natively(adc, self.state)
             self.adcs.append(device)
             self._claim(device, adc, 0x00, KIND_ADC_CR)
             self._claim(device, adc, 0x04, 0, KIND_ADC_SR)

@@ -33,6 +33,7 @@ from cosim.iss.unicorn_calls import native_helper
 from cosim.sync.plant_runner import PlantRunner
 
 MAX_STATES, MAX_INPUTS, MAX_OUTPUTS = 16, 8, 16  # as _fastio.c's FIO_MAX_*
+NO_DUE = 2**64 - 1  # FastIoState.due_cycle with no conversion ending in C
 
 _PROTOTYPED: set[int] = set()  # the libraries (loaded once each) given their prototypes
 _FILL = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_uint64, ctypes.POINTER(ctypes.c_double))
@@ -56,6 +57,9 @@ class FastIoState(ctypes.Structure):
         ("plan", ctypes.c_void_p),
         ("replay_pending", ctypes.c_uint32), ("pending", ctypes.c_uint32),
         ("native_accesses", ctypes.c_uint64), ("python_accesses", ctypes.c_uint64),
+        ("sequence_counter", ctypes.c_void_p),
+        ("due_cycle", ctypes.c_uint64), ("due_sequence", ctypes.c_uint64),
+        ("due_adc", ctypes.c_void_p),
         ("m_slots", ctypes.c_void_p), ("m_storage", ctypes.c_void_p), ("plans", ctypes.c_void_p),
     )
 
@@ -89,6 +93,8 @@ def fastio_library() -> ctypes.CDLL | None:
         library.fio_dac_free.argtypes = (pointer,)
         library.fio_forget_plans.argtypes = (pointer,)
         library.fio_set_plan.argtypes = (pointer, *(ctypes.c_uint32,) * 7, pointer)
+        library.fio_complete_due.argtypes = (pointer,)
+        library.fio_adc_free.argtypes = (pointer,)
         _PROTOTYPED.add(id(library))
         if library.fio_sizeof_state() != ctypes.sizeof(FastIoState):
             raise RuntimeError("_fastio.c and FastIoState disagree on fio_state's layout")
@@ -156,7 +162,7 @@ class NativeLinearRunner(PlantRunner):
                  scheduler: CycleScheduler, *, lookahead_cycles: int,
                  library: ctypes.CDLL) -> None:
         self._lib = library
-        self.native = FastIoState()
+        self.native = FastIoState(due_cycle=NO_DUE)
         self._pointer = ctypes.addressof(self.native)
         form = plant.linear()
         assert form is not None

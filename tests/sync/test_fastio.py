@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +22,7 @@ from cosim.analog.models.rc_lowpass import RcLowPass
 from cosim.analog.models.rlc_lowpass import RlcLowPass
 from cosim.analog.models.threshold_rc import ThresholdRc
 from cosim.analog.solvers import choose_solver
+from cosim.iss.board import load_board
 from cosim.iss.peripherals.adc import Adc
 from cosim.iss.peripherals.dac import Dac
 from cosim.iss.peripherals.timer import BasicTimer
@@ -176,3 +178,74 @@ def test_a_dac_with_link_faults_is_not_served_natively() -> None:
     assert not dac().has_faults
     assert dac(drop_every=3).has_faults and dac(update_delay_cycles=5).has_faults
     assert dac(drop_probability=0.1).has_faults and dac(settling_cycles=1).has_faults
+
+
+def _board_with_adc_options(**options: Any) -> Any:
+    board = load_board("generic-m3")
+    peripherals = [replace(spec, options={**spec.options, **options})
+                   if spec.name == "ADC0" else spec for spec in board.peripherals]
+    return replace(board, peripherals=type(board.peripherals)(peripherals))
+
+
+@pytest.mark.parametrize(("options", "ends_in_c"), [
+    ({"offset_V": 0.0123}, True),                       # quantised in C, as in Python
+    ({"noise_V_rms": 0.002, "seed": 5}, False),         # the noise generator is Python's
+    # Longer than a step: the next CR write comes while it converts, and hands it to the
+    # scheduler (the write might ask for an interrupt at its end).
+    ({"conversion_cycles": 7_000}, True),
+])
+def test_conversions_end_in_c_only_without_noise(monkeypatch: pytest.MonkeyPatch,
+                                                 control_loop: Path, options: dict[str, Any],
+                                                 ends_in_c: bool) -> None:
+    runs = []
+    for mode in ("1", "plant"):
+        monkeypatch.setenv(FASTIO_ENV_VAR, mode)
+        sim = Simulation(_board_with_adc_options(**options), control_loop, RlcLowPass(),
+                         wiring=LOOP_WIRING, console=lambda _text: None)
+        sim.run(until_s=0.01)
+        runs.append(sim)
+    adc = runs[0].devices["ADC0"]
+    assert isinstance(adc, Adc) and adc.native is not None
+    assert bool(adc.native.quiet_ok) is ends_in_c
+    assert _observed(runs[0]) == _observed(runs[1])
+
+
+class _NativeEvent:
+    """A stand-in for the fast path's record: one event the scheduler does not hold."""
+
+    pending = 0
+
+    def __init__(self, cycle: int, sequence: int) -> None:
+        self.due_cycle, self.due_sequence = cycle, sequence
+
+
+def test_an_event_ending_in_c_takes_its_turn_among_the_scheduled_ones() -> None:
+    from cosim.iss.scheduler import CycleScheduler
+
+    scheduler = CycleScheduler()
+    fired: list[str] = []
+    scheduler.schedule(100, lambda _c: fired.append("before"))        # sequence 0
+    native = _NativeEvent(100, scheduler.sequence_counter.value)      # sequence 1
+    scheduler.sequence_counter.value += 1
+    scheduler.schedule(100, lambda _c: fired.append("after"))         # sequence 2
+    scheduler.schedule(100, lambda _c: fired.append("lookahead"), priority=-1)
+    scheduler.schedule(200, lambda _c: fired.append("later"))
+    scheduler.native_pending = native
+
+    def complete() -> None:
+        fired.append("native")
+        native.due_cycle = 2**64 - 1
+
+    scheduler.complete_native = complete
+    assert scheduler.next_cycle() == 100
+    scheduler.fire_due(150)
+    assert fired == ["lookahead", "before", "native", "after"]
+    native.due_cycle = 150
+    # A sleeping core wakes for the event at 200, not for the one ending in C ...
+    assert scheduler.next_cycle(waking=True) == 200
+    assert scheduler.next_cycle() == 150
+    scheduler.fire_due(200)
+    assert fired[-2:] == ["native", "later"]
+    # ... unless nothing else is left.
+    native.due_cycle = 300
+    assert scheduler.next_cycle(waking=True) == 300

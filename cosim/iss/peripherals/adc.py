@@ -23,6 +23,7 @@ conversion, which the scheduler and every Python access do first.
 
 from __future__ import annotations
 
+import ctypes
 from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
@@ -36,6 +37,7 @@ from cosim.iss.system.registers import Access, Register, RegisterBank
 CR_EN, CR_START, CR_CONT, CR_SCAN, CR_EOCIE, CR_EOSIE = (1 << i for i in range(6))
 SR_EOC, SR_BUSY, SR_OVR, SR_EOS = 1, 2, 4, 8
 FULL_SCALE = 4095
+NO_DUE = 2**64 - 1  # the fast path's due_cycle when no conversion ends in C
 
 
 class AdcSample(NamedTuple):
@@ -76,9 +78,11 @@ class Adc(RegisterDevice):
         # SR lives here, or in the native record (a FastIoAdc) while the native path serves.
         self._registers: Any = _Registers()
         self.native: Any = None
+        self._fast_state: Any = None
+        self._native_address = 0
         self.sr = 0
         self.results = [0] * len(self.sources)
-        self.samples: list[AdcSample] = []
+        self._samples: list[AdcSample] = []
         self._sequence: list[int] = []
         self._held: tuple[int, int, float] | None = None  # (cycle, channel, volts)
         self._pending: ScheduledEvent | None = None
@@ -115,16 +119,48 @@ class Adc(RegisterDevice):
     def sr(self, value: int) -> None:
         self._registers.sr = value
 
-    def serve_natively(self, native: Any) -> None:
-        """Keep SR and CHSEL in ``native`` (a FastIoAdc) from now on."""
+    def serve_natively(self, native: Any, state: Any) -> None:
+        """Keep SR and CHSEL in ``native`` (a FastIoAdc) from now on; ``state`` (the fast
+        path's record) holds the conversion that may end in C."""
         native.sr, native.chsel = self.sr, self.bank.values[0x08]
         native.dr = self.bank.values[0x10]
         self._registers = self.native = native
+        self._fast_state = state
+        self._native_address = ctypes.addressof(native)
+
+    @property
+    def samples(self) -> list[AdcSample]:
+        """Every conversion so far, in order."""
+        if self.native is not None:
+            self.flush_native()
+        return self._samples
+
+    def _ending_in_c(self) -> bool:
+        state = self._fast_state
+        return bool(state.due_adc == self._native_address and state.due_cycle != NO_DUE)
+
+    def _hand_to_scheduler(self) -> None:
+        # A write may change what the conversion's end does: the scheduler ends it, in
+        # the place among the events of its cycle it was given at its start.
+        native, state = self.native, self._fast_state
+        self._sequence = []
+        self._held = (native.start_cycle, native.start_channel, native.start_volts)
+        self._pending = self._scheduler.schedule_drawn(
+            state.due_cycle, state.due_sequence, self._complete, name=self._eoc_name)
+        state.due_cycle, state.due_adc = NO_DUE, None
 
     def flush_native(self) -> None:
-        """Fold what the native path did into this object: CR's value, and a conversion
-        it started, whose end is scheduled here."""
+        """Fold what the native path did into this object: CR's value, a conversion it
+        started (whose end is scheduled here) and those it ended."""
         native = self.native
+        count = native.log_len
+        if count:
+            self._samples += map(AdcSample, native.log_cycles[:count],
+                                 native.log_channels[:count], native.log_volts[:count],
+                                 native.log_codes[:count])
+            native.log_len = 0
+            self.bank.values[0x10] = native.dr
+            self.results[:] = native.results[: len(self.results)]
         if native.cr_dirty:
             self.bank.values[0x00] = native.cr
             native.cr_dirty = 0
@@ -146,6 +182,8 @@ class Adc(RegisterDevice):
         """A software write."""
         if self.native is not None:
             self.flush_native()
+            if self._ending_in_c():
+                self._hand_to_scheduler()
         super().write(address, size_bytes, value, now_cycles)
 
     def peek(self, address: int, now_cycles: int) -> int:
@@ -175,10 +213,14 @@ class Adc(RegisterDevice):
         self._rng = np.random.default_rng(self._seed)
         if self.native is not None:
             self.native.start_pending = self.native.cr_dirty = self.native.dr = 0
+            self.native.log_len = 0
+            self.native.results[:] = [0] * 8
+            if self._ending_in_c():
+                self._fast_state.due_cycle, self._fast_state.due_adc = NO_DUE, None
         self.sr = 0
         self._registers.chsel = 0
         self.results = [0] * len(self.sources)
-        self.samples.clear()
+        self._samples.clear()
         self._sequence = []
         self._held = None
 
@@ -228,13 +270,13 @@ class Adc(RegisterDevice):
         assert self._held is not None
         sampled_at, channel, volts = self._held
         code = self.quantize(volts)
-        self.samples.append(AdcSample(sampled_at, channel, volts, code))
+        self.samples.append(AdcSample(sampled_at, channel, volts, code))  # (after C's)
         if self.sr & SR_EOC:
             self.sr |= SR_OVR
         self.results[channel] = code
         self.bank.values[0x10] = code
         if self.native is not None:
-            self.native.dr = code
+            self.native.dr = self.native.results[channel] = code
         self.sr |= SR_EOC
         interrupt = bool(self._cr & CR_EOCIE)
         if self._sequence:
