@@ -6,7 +6,8 @@
  * resolve the branch's taken penalty against the return address, pop the frame with
  * _frames.c's fr_return, charge the return's cycles. The exception leaving the active
  * list waits in ``returned`` until Python applies it (before any Python code that could
- * look, and after the run). Everything else calls the Python hook as before.
+ * look, and after the run), with the cycle count an exception observer would have read
+ * then. Everything else calls the Python hook as before.
  */
 #include <stddef.h>
 #include <stdint.h>
@@ -42,6 +43,8 @@ typedef struct {
     uint32_t returned[FAST_MAX_RETURNED];
     uint32_t frame_out, reserved;
     uint64_t served;
+    /* the cycle count an exception observer would have seen at each return */
+    uint64_t returned_cycles[FAST_MAX_RETURNED];
 } fast_return;
 
 uint64_t fast_return_sizeof(void) { return sizeof(fast_return); }
@@ -74,6 +77,7 @@ static int try_return(void *uc, uint32_t number, fast_return *f)
             *f->clock_cycles += *f->pending_penalty;
         *f->pending_penalty = 0;
     }
+    f->returned_cycles[f->returned_count] = *f->clock_cycles;
     *f->clock_cycles += f->return_cycles;
     f->returned[f->returned_count++] = returning;
     f->active_count--;

@@ -3,8 +3,8 @@
 A handler's return costs a Python hook call per interrupt: the return itself (pop the
 frame, charge the cycles, settle the branch's penalty) is already native (_frames.c),
 but the hook, the checks and the bookkeeping around it are Python. When nothing is
-pending (no tail-chain), no debugger is attached, sleep-on-exit is off, profiling and
-exception observers are off and the run has no exact stop planned, the C hook does the
+pending (no tail-chain), no debugger is attached, sleep-on-exit and block profiling are
+off and the run has no exact stop planned, the C hook does the
 return as :meth:`Cpu._return_in_hook` would and returns to Unicorn. The exception it
 took off the active list waits in the record until :meth:`FastReturn.flush` applies it,
 which every Python callback and the end of each run do first. Anything else calls the
@@ -46,6 +46,7 @@ class FastReturnState(ctypes.Structure):
         ("returned_count", ctypes.c_uint32), ("returned", ctypes.c_uint32 * MAX_RETURNED),
         ("frame_out", ctypes.c_uint32), ("reserved", ctypes.c_uint32),
         ("served", ctypes.c_uint64),
+        ("returned_cycles", ctypes.c_uint64 * MAX_RETURNED),
     )
 
 
@@ -99,8 +100,7 @@ class FastReturn:
         cpu, exceptions = self._cpu, self._exceptions
         state = self.state
         state.enabled = int(not exact and cpu.debug is None and not cpu.clock.profiling
-                            and not cpu.scs.control.sleep_on_exit
-                            and exceptions.observer is None)
+                            and not cpu.scs.control.sleep_on_exit)
         state.nothing_pending = int(not exceptions.pending)
         state.active_count = len(exceptions.active)
         exceptions.native_pending_flag = state
@@ -110,13 +110,24 @@ class FastReturn:
         self.state.enabled = 0
 
     def flush(self) -> None:
-        """Apply the returns the native hook made: off the active list, cycles counted."""
+        """Apply the returns the native hook made: off the active list, cycles counted.
+
+        An exception observer (the ``irq.*`` trace, the ISR profiler) reads the cycle
+        count when told of a return: it reads the count of the moment it returned."""
         state = self.state
         count = state.returned_count
         if count:
-            deactivate = self._exceptions.deactivate
-            for k in range(count):
-                deactivate(state.returned[k])
+            exceptions = self._exceptions
+            if exceptions.observer is None:
+                for k in range(count):
+                    exceptions.deactivate(state.returned[k])
+            else:
+                clock_state = self._cpu.clock.state
+                now = clock_state.cycles
+                for k in range(count):
+                    clock_state.cycles = state.returned_cycles[k]
+                    exceptions.deactivate(state.returned[k])
+                clock_state.cycles = now
             state.returned_count = 0
             self._cpu.clock.exception_cycles += count * state.return_cycles
 

@@ -54,3 +54,26 @@ def test_a_periodic_interrupt_returns_natively(monkeypatch: pytest.MonkeyPatch,
                                               firmware: Firmware) -> None:
     cpu, _observed = _run(monkeypatch, firmware, "generic-m3", "tests/systick", "1")
     assert cpu.fast_return is not None and cpu.fast_return.served() > 0
+
+
+def test_exception_observers_see_each_return_at_its_cycle(
+        monkeypatch: pytest.MonkeyPatch, firmware: Firmware) -> None:
+    # The irq.* trace reads the cycle count when told of a return, which the native hook
+    # makes before Python hears of it.
+    from cosim.analog.models.rc_lowpass import RcLowPass
+    from cosim.sync.simulation import Simulation
+
+    traces = []
+    for mode in ("1", "0"):
+        monkeypatch.setenv(FASTIO_ENV_VAR, mode)
+        sim = Simulation("generic-m3", firmware("generic-m3", "tests/lockstep"),
+                         RcLowPass(resistance_ohm=1e3, capacitance_F=1e-6),
+                         wiring={"DAC0.out": "v_in", "ADC0.ch0": "v_out"},
+                         console=lambda _text: None, trace=["irq.*"])
+        sim.run(until_s=0.02)
+        if mode == "1":
+            assert sim.cpu.fast_return is not None and sim.cpu.fast_return.served() > 0
+        traces.append({name: (sim.trace.get(name).ticks().tolist(),
+                              sim.trace.get(name).values().tolist())
+                       for name in sim.trace.names()})
+    assert traces[0] == traces[1] and traces[0]
