@@ -58,15 +58,22 @@ def mmio_cost_us(mode: int, count: int, folder: Path) -> float:
     return (min(run(mode) for _ in range(3)) - min(run(0) for _ in range(3))) / count * 1e6
 
 
-def control_loop_real_time_factor() -> tuple[float, float]:
-    """(simulated s per wall s, wall µs per control step) of 1 s of the 10 kHz loop."""
+def control_loop_real_time_factor() -> tuple[float, float, str]:
+    """(simulated s per wall s, wall µs per control step, what ran natively) of 1 s of
+    the 10 kHz loop."""
     sim = Simulation("generic-m3", FIRMWARE / "control_loop.elf", RlcLowPass(),
                      wiring={"DAC0.out": "v_in", "ADC0.ch0": "v_out"},
                      console=lambda _text: None)
     started = time.perf_counter()
     result = sim.run()
     wall_s = time.perf_counter() - started
-    return result.sim_time_s / wall_s, wall_s / 10_000 * 1e6
+    native = "native fast path off (COSIM_FASTIO=0, or not built)"
+    if sim.fastio is not None:
+        served, passed = sim.fastio.counts()
+        returns = sim.cpu.fast_return.served() if sim.cpu.fast_return is not None else 0
+        native = (f"native fast path: {served} of {served + passed} accesses on its pages, "
+                  f"{returns} exception returns")
+    return result.sim_time_s / wall_s, wall_s / 10_000 * 1e6, native
 
 
 def main() -> int:
@@ -84,9 +91,10 @@ def main() -> int:
             print(f"MMIO {label:<13}                     {cost_us:8.2f} µs")
     cpu = Cpu(load_board("generic-m3"))  # the native clock is what the figures used
     print(f"cycle clock: {cpu.clock.kind}")
-    factor, step_us = control_loop_real_time_factor()
+    factor, step_us, native = control_loop_real_time_factor()
     print(f"10 kHz control loop, 4 accesses/step, RLC plant: {factor:6.2f}x real time "
           f"({step_us:.0f} µs per step)   target >= 10x")
+    print(f"  {native}")
     return 0
 
 
