@@ -40,7 +40,7 @@ $(STAMP): pyproject.toml setup.py $(wildcard cosim/iss/*.c cosim/iss/timing/*.c)
 	touch $@
 
 # Unicorn rebuilt with cosim's changes (scripts/unicorn_patch.py), about a minute.
-$(UNICORN_STAMP): $(STAMP) scripts/unicorn_patch.py scripts/build_unicorn.py
+$(UNICORN_STAMP): $(STAMP) scripts/unicorn_patch.py scripts/unicorn_inline_clock.c scripts/build_unicorn.py
 	$(BIN)/python scripts/build_unicorn.py
 	touch $@
 

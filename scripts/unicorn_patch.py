@@ -16,11 +16,14 @@ translated code does neither. The changes:
    only when an exit was requested.
 3. ``uc_cosim_patch_level()``, exported, so cosim can tell this build from the stock one.
 4. An inline cycle clock (``uc_cosim_set_clock``): translated code charges each block its
-   cost itself, from the entry of cosim's cost table that the block's own cell points to,
-   and calls cosim's C hook only when the cell points nowhere yet, a deadline falls in
-   the block, or something asks for attention. The stock way, a block hook called from
-   every block, costs about as much as the block itself on short blocks. The state and
-   entry layouts arrive as byte offsets (``struct uc_cosim_clock``), filled in by
+   cost itself and calls cosim's C hook only when a deadline falls in the block or
+   something asks for attention. The block's cost, instruction count and taken-branch
+   penalty are constants in its translated code, asked of cosim once the block is
+   translated (cosim drops a translation whose cost changes); while profiling, a block
+   reads its cost from cosim's table through a cell of its own and counts itself. The
+   generators are in scripts/unicorn_inline_clock.c. The stock way, a block hook called
+   from every block, costs about as much as the block itself on short blocks. The state
+   and entry layouts arrive as byte offsets (``struct uc_cosim_clock``), filled in by
    ``cc_inline_attach`` in cosim/iss/timing/_cycleclock.c.
 
 Only the Arm target is built. Every change asserts that the text it replaces is there
@@ -34,7 +37,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-PATCH_LEVEL = 4
+PATCH_LEVEL = 5
 
 _SLOW_PATH_EXIT = '''
 /* cosim: an exit requested during a slow-path access (an MMIO callback's emu_stop, an
@@ -180,6 +183,12 @@ struct uc_cosim_clock {
     uint32_t no_entry_flag; /* set in the entry a cell points to until the slow call */
     uint32_t profiling; /* nonzero: also count executions and taken-branch penalties */
     uint32_t profile_delta, pending_profile, profile_executions, profile_taken;
+    /* The baked clock (not profiling): a block's cost, asked once it is translated
+       (out: cycles, instructions, taken-branch penalty; nonzero: unknown), and the slow
+       call, told the cycles the block charged before it. */
+    int (*block_cost)(void *state, uint64_t address, uint32_t size, uint32_t *out);
+    void (*slow_baked)(void *uc, uint64_t address, uint32_t size, void *state,
+                       uint32_t charged_cycles);
 };
 
 """
@@ -200,7 +209,7 @@ uc_err uc_cosim_set_clock(uc_engine *uc, const struct uc_cosim_clock *clock)
             return UC_ERR_NOMEM;
         }
         *copy = *clock;
-        uc->cosim_register_helper(uc, (void *)copy->slow);
+        uc->cosim_register_helpers(uc, (void *)copy->slow, (void *)copy->slow_baked);
         uc->cosim_clock = copy;
     }
     uc->tb_flush(uc);
@@ -211,156 +220,34 @@ uc_err uc_cosim_set_clock(uc_engine *uc, const struct uc_cosim_clock *clock)
 """
 
 _REGISTER_HELPER = """\
-/* cosim: make the inline clock's slow call known to TCG, as the inline hooks are. */
-void uc_cosim_register_helper(uc_engine *uc, void *func)
+/* cosim: make the inline clock's slow calls known to TCG, as the inline hooks are. */
+static void uc_cosim_register_helper(uc_engine *uc, void *func, const char *name,
+                                     unsigned sizemask)
 {
     TCGHelperInfo *info = g_malloc(sizeof(TCGHelperInfo));
     info->func = func;
-    info->name = g_strdup("cosim_clock_slow");
+    info->name = g_strdup(name);
     info->flags = 0;
-    info->sizemask = dh_sizemask(void, 0) | dh_sizemask(ptr, 1) | dh_sizemask(i64, 2)
-                     | dh_sizemask(i32, 3) | dh_sizemask(ptr, 4);
+    info->sizemask = sizemask;
     g_hash_table_insert(uc->tcg_ctx->helper_table, func, info);
     g_hash_table_insert(uc->tcg_ctx->custom_helper_infos, func, info);
 }
 
-"""
-
-_GEN_CLOCK = """\
-/* cosim: the inline cycle clock at a block's start: cosim's block hook fast path, with
-   one branch to the slow call (a cell not yet pointing at its block's entry, attention,
-   a stop request, a deadline inside the block), which finds the state untouched. cosim resets
-   every cell whenever entries move, so a cell's entry always belongs to its block. The
-   block's size is known only once it is translated: the ops that carry it are patched
-   then (ops[0]: address | size << 32, ops[1]: address + size, ops[2]: size). */
-static void cosim_gen_clock(TCGContext *s, struct uc_struct *uc, uint64_t pc,
-                            const TranslatorOps *ops, DisasContextBase *db,
-                            CPUState *cpu, TCGOp **patch)
+void uc_cosim_register_helpers(uc_engine *uc, void *slow, void *slow_baked)
 {
-    struct uc_cosim_clock *c = uc->cosim_clock;
-    void *cell = c->new_cell(c->state);
-    TCGLabel *slow = gen_new_label(s);
-    TCGLabel *done = gen_new_label(s);
-    TCGv_ptr cellp = tcg_const_ptr(s, cell);
-    TCGv_ptr entry = tcg_temp_local_new_ptr(s);
-    TCGv_i64 cycles = tcg_temp_local_new_i64(s);
-    TCGv_i64 penalty = c->profiling ? tcg_temp_local_new_i64(s) : NULL;
-    TCGv_ptr state;
-    TCGv_i32 bad = tcg_temp_new_i32(s);
-    TCGv_i32 t = tcg_temp_new_i32(s);
-    TCGv_i32 u = tcg_temp_new_i32(s);
-    TCGv_i32 k;
-    TCGv_i64 w = tcg_temp_new_i64(s);
-    TCGv_i64 v = tcg_temp_new_i64(s);
-
-    tcg_gen_ld_ptr(s, entry, cellp, 0);
-    state = tcg_const_ptr(s, c->state);
-    tcg_gen_ld_i32(s, bad, state, c->attention);
-    tcg_gen_ld_i32(s, t, state, c->stop_requested);
-    tcg_gen_or_i32(s, bad, bad, t);
-    tcg_gen_ld16u_i32(s, t, entry, c->entry_flags);
-    tcg_gen_andi_i32(s, t, t, c->no_entry_flag);
-    tcg_gen_or_i32(s, bad, bad, t);
-    /* A taken branch at the end of the block before: its penalty, unless we fell
-       through to here. */
-    tcg_gen_ld_i32(s, t, state, c->fallthrough);
-    tcg_gen_ld_i32(s, u, state, c->pending_penalty);
-    k = tcg_const_i32(s, 0);
-    {
-        TCGv_i32 here = tcg_const_i32(s, (int32_t)pc);
-        tcg_gen_movcond_i32(s, TCG_COND_EQ, u, t, here, k, u);
-        tcg_temp_free_i32(s, here);
-    }
-    tcg_temp_free_i32(s, k);
-    tcg_gen_ld_i64(s, cycles, state, c->cycles);
-    tcg_gen_extu_i32_i64(s, w, u);
-    tcg_gen_add_i64(s, cycles, cycles, w);
-    if (penalty != NULL) {
-        tcg_gen_mov_i64(s, penalty, w);
-    }
-    tcg_gen_ld32u_i64(s, w, entry, c->entry_cycles);
-    tcg_gen_add_i64(s, cycles, cycles, w);
-    tcg_gen_ld_i64(s, v, state, c->deadline);
-    tcg_gen_setcond_i64(s, TCG_COND_GTU, w, cycles, v);
-    tcg_gen_extrl_i64_i32(s, t, w);
-    tcg_gen_or_i32(s, bad, bad, t);
-    tcg_gen_brcondi_i32(s, TCG_COND_NE, bad, 0, slow);
-    tcg_temp_free_ptr(s, state);
-
-    /* Commit: a new TCG basic block, where only the local temps survive. */
-    state = tcg_const_ptr(s, c->state);
-    tcg_gen_st_i64(s, cycles, state, c->cycles);
-    tcg_gen_ld_i64(s, v, state, c->instructions);
-    tcg_gen_ld16u_i64(s, w, entry, c->entry_instructions);
-    tcg_gen_add_i64(s, v, v, w);
-    tcg_gen_st_i64(s, v, state, c->instructions);
-    {
-        TCGv_i64 where = tcg_const_i64(s, 0); /* block_address and block_size */
-        patch[0] = tcg_last_op(s);
-        tcg_gen_st_i64(s, where, state, c->block_address);
-        tcg_temp_free_i64(s, where);
-    }
-    k = tcg_const_i32(s, 0);
-    patch[1] = tcg_last_op(s);
-    tcg_gen_st_i32(s, k, state, c->fallthrough);
-    tcg_temp_free_i32(s, k);
-    tcg_gen_ld16u_i32(s, u, entry, c->entry_taken_penalty);
-    tcg_gen_st_i32(s, u, state, c->pending_penalty);
-    if (penalty != NULL) {
-        /* Profiling: the penalty to the block before, an execution to this one, whose
-           record (at a fixed distance from its entry) owns the next penalty. */
-        TCGv_ptr record = tcg_temp_new_ptr(s);
-        tcg_gen_ld_ptr(s, record, state, c->pending_profile);
-        tcg_gen_ld_i64(s, v, record, c->profile_taken);
-        tcg_gen_add_i64(s, v, v, penalty);
-        tcg_gen_st_i64(s, v, record, c->profile_taken);
-        tcg_gen_ld_ptr(s, record, state, c->profile_delta);
-        tcg_gen_add_ptr(s, record, entry, record);
-        tcg_gen_ld_i64(s, v, record, c->profile_executions);
-        tcg_gen_addi_i64(s, v, v, 1);
-        tcg_gen_st_i64(s, v, record, c->profile_executions);
-        tcg_gen_st_ptr(s, record, state, c->pending_profile);
-        tcg_temp_free_ptr(s, record);
-    }
-    tcg_temp_free_ptr(s, state);
-    tcg_gen_br(s, done);
-
-    gen_set_label(s, slow);
-    ops->pc_sync(db, cpu); /* the hook may stop the CPU here */
-    {
-        TCGv_ptr tuc = tcg_const_ptr(s, uc);
-        TCGv_i64 tpc = tcg_const_i64(s, pc);
-        TCGv_i32 tsize = tcg_const_i32(s, 0);
-        TCGv_ptr tcell;
-        TCGTemp *args[4];
-        patch[2] = tcg_last_op(s);
-        tcell = tcg_const_ptr(s, cell);
-        args[0] = tcgv_ptr_temp(s, tuc);
-        args[1] = tcgv_i64_temp(s, tpc);
-        args[2] = tcgv_i32_temp(s, tsize);
-        args[3] = tcgv_ptr_temp(s, tcell);
-        tcg_gen_callN(s, (void *)c->slow, NULL, 4, args);
-        tcg_temp_free_ptr(s, tcell);
-        tcg_temp_free_i32(s, tsize);
-        tcg_temp_free_i64(s, tpc);
-        tcg_temp_free_ptr(s, tuc);
-    }
-    gen_set_label(s, done);
-
-    tcg_temp_free_i64(s, v);
-    tcg_temp_free_i64(s, w);
-    tcg_temp_free_i32(s, u);
-    tcg_temp_free_i32(s, t);
-    tcg_temp_free_i32(s, bad);
-    if (penalty != NULL) {
-        tcg_temp_free_i64(s, penalty);
-    }
-    tcg_temp_free_i64(s, cycles);
-    tcg_temp_free_ptr(s, entry);
-    tcg_temp_free_ptr(s, cellp);
+    uc_cosim_register_helper(uc, slow, "cosim_clock_slow",
+                             dh_sizemask(void, 0) | dh_sizemask(ptr, 1) | dh_sizemask(i64, 2)
+                             | dh_sizemask(i32, 3) | dh_sizemask(ptr, 4));
+    uc_cosim_register_helper(uc, slow_baked, "cosim_clock_slow_baked",
+                             dh_sizemask(void, 0) | dh_sizemask(ptr, 1) | dh_sizemask(i64, 2)
+                             | dh_sizemask(i32, 3) | dh_sizemask(ptr, 4)
+                             | dh_sizemask(i32, 5));
 }
 
 """
+
+# The generators, a C fragment of their own (read, not imported).
+_GEN_CLOCK = (Path(__file__).resolve().parent / "unicorn_inline_clock.c").read_text()
 
 
 def _inline_clock(source: Path) -> None:
@@ -370,7 +257,8 @@ def _inline_clock(source: Path) -> None:
     _replace_once(source / "include/uc_priv.h", "    bool skip_sync_pc_on_exit;\n};\n",
                   "    bool skip_sync_pc_on_exit;\n"
                   "    struct uc_cosim_clock *cosim_clock; /* cosim: NULL unless attached */\n"
-                  "    void (*cosim_register_helper)(struct uc_struct *uc, void *func);\n};\n")
+                  "    void (*cosim_register_helpers)(struct uc_struct *uc, void *slow,\n"
+                  "                                   void *slow_baked);\n};\n")
     _replace_once(source / "uc.c", "UNICORN_EXPORT\nuc_err uc_close(",
                   _CLOCK_API + "UNICORN_EXPORT\nuc_err uc_close(")
     _replace_once(source / "uc.c", "uc_err uc_close(uc_engine *uc)\n{\n    int i;\n"
@@ -382,30 +270,28 @@ def _inline_clock(source: Path) -> None:
     _replace_once(source / "qemu/include/tcg/tcg.h",
                   "void uc_del_inline_hook(uc_engine *uc, struct hook *hk);\n",
                   "void uc_del_inline_hook(uc_engine *uc, struct hook *hk);\n"
-                  "void uc_cosim_register_helper(uc_engine *uc, void *func);\n")
+                  "void uc_cosim_register_helpers(uc_engine *uc, void *slow, void *slow_baked);\n")
     _replace_once(source / "qemu/accel/tcg/translate-all.c",
                   "    uc->add_inline_hook = uc_add_inline_hook;\n",
                   "    uc->add_inline_hook = uc_add_inline_hook;\n"
-                  "    uc->cosim_register_helper = uc_cosim_register_helper;\n")
+                  "    uc->cosim_register_helpers = uc_cosim_register_helpers;\n")
     translator = source / "qemu/accel/tcg/translator.c"
     _replace_once(translator, "void translator_loop(", _GEN_CLOCK + "void translator_loop(")
     _replace_once(translator, "    bool block_hook = false;\n",
                   "    bool block_hook = false;\n"
-                  "    TCGOp *cosim_patch[3] = {NULL, NULL, NULL};\n")
+                  "    struct cosim_clock_patch cosim_patch = {false, {NULL}};\n")
     block_hook_call = ("        gen_uc_tracecode(tcg_ctx, 0xf8f8f8f8, UC_HOOK_BLOCK_IDX, uc, "
                        "db->pc_first);\n    }\n")
     _replace_once(translator, block_hook_call,
                   block_hook_call +
                   "    if (uc->cosim_clock != NULL) {\n"
-                  "        cosim_gen_clock(tcg_ctx, uc, db->pc_first, ops, db, cpu, cosim_patch);\n"
+                  "        cosim_gen_clock(tcg_ctx, uc, db->pc_first, ops, db, cpu,\n"
+                  "                        &cosim_patch);\n"
                   "    }\n")
     _replace_once(translator, "    hooked_regions_check(uc, db->tb->pc, db->tb->size);\n",
                   "    hooked_regions_check(uc, db->tb->pc, db->tb->size);\n"
-                  "    if (cosim_patch[0] != NULL) {\n"
-                  "        uint64_t start = (uint32_t)db->tb->pc, size = db->tb->size;\n"
-                  "        cosim_patch[0]->args[1] = (TCGArg)(start | size << 32);\n"
-                  "        cosim_patch[1]->args[1] = (TCGArg)(int32_t)(start + size);\n"
-                  "        cosim_patch[2]->args[1] = (TCGArg)(int32_t)size;\n"
+                  "    if (cosim_patch.op[0] != NULL) {\n"
+                  "        cosim_patch_clock(uc, db->tb->pc, db->tb->size, &cosim_patch);\n"
                   "    }\n")
 
 

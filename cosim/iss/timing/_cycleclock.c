@@ -21,7 +21,10 @@
  * record owed the next taken-branch penalty.
  *
  * Inline mode (cc_inline_attach, on a Unicorn rebuilt by scripts/unicorn_patch.py): the
- * translated code runs cc_block_hook's fast path itself, reading the block's entry
+ * translated code runs cc_block_hook's fast path itself. Not profiling, the block's cost
+ * is a constant in its code (asked through block_cost when it is translated; the caller
+ * drops the translation when cc_store changes a cost, and all of them on cc_flush), and
+ * it calls block_hook_baked for everything else. Profiling, it reads the block's entry
  * through a cell that the block owns, and calls cc_block_hook_cell for everything else,
  * which runs the slow path and points the cell at the block's entry. Whenever entries
  * move or go (the table grows, cc_flush), every cell goes back to no_entry.
@@ -358,7 +361,9 @@ void cc_block_hook_profiled(void *uc, uint64_t address, uint32_t size, void *use
     block_hook(uc, address, size, (clock_state *)user_data, 1);
 }
 
-/* Insert or replace one block's cost (a block resumed mid-way, costed in context). */
+/* Insert or replace one block's cost (a block resumed mid-way, costed in context).
+   Returns 0, 1 when it replaced a different cost (translated code may carry the old one:
+   the baked inline clock), or -1 on bad values or no memory. */
 int cc_store(clock_state *s, uint32_t address, uint32_t size, uint32_t cycles,
              uint32_t instructions, uint32_t taken_penalty, uint32_t flags)
 {
@@ -373,15 +378,18 @@ int cc_store(clock_state *s, uint32_t address, uint32_t size, uint32_t cycles,
     while (s->table[j].size != 0 && !(s->table[j].address == address && s->table[j].size == size))
         j = (j + 1) & s->table_mask;
     block_entry *e = &s->table[j];
+    uint16_t kept_penalty = (flags & FLAG_COND_BRANCH_END) ? (uint16_t)taken_penalty : 0;
+    int changed = e->size != 0 && (e->cycles != cycles || e->instructions != instructions
+                                   || e->taken_penalty != kept_penalty || e->flags != flags);
     if (e->size == 0)
         s->table_used++;
     e->address = address;
     e->size = (uint16_t)size;
     e->cycles = cycles;
     e->instructions = (uint16_t)instructions;
-    e->taken_penalty = (flags & FLAG_COND_BRANCH_END) ? (uint16_t)taken_penalty : 0;
+    e->taken_penalty = kept_penalty;
     e->flags = (uint16_t)flags;
-    return 0;
+    return changed;
 }
 
 /* Forget every cached block cost (the code in memory changed); the counts go with them,
@@ -460,6 +468,9 @@ typedef struct {
     uint32_t no_entry_flag;
     uint32_t profiling; /* nonzero: count executions and taken penalties too */
     uint32_t profile_delta, pending_profile, profile_executions, profile_taken;
+    int (*block_cost)(void *state, uint64_t address, uint32_t size, uint32_t *out);
+    void (*slow_baked)(void *uc, uint64_t address, uint32_t size, void *state,
+                       uint32_t charged_cycles);
 } inline_clock;
 
 typedef int (*set_clock_fn)(void *uc, const inline_clock *clock);
@@ -507,6 +518,33 @@ void cc_block_hook_cell(void *uc, uint64_t address, uint32_t size, void *cell)
     }
 }
 
+/* The baked clock's question at translation: the block's cycles, instructions and
+   taken-branch penalty (zero unless it ends in a conditional branch) into out[0..2];
+   0, or -1 when the cost model cannot cost it. */
+static int block_cost(void *state, uint64_t address, uint32_t size, uint32_t *out)
+{
+    block_entry *e = lookup((clock_state *)state, (uint32_t)address, size);
+    if (!e)
+        return -1;
+    out[0] = e->cycles;
+    out[1] = e->instructions;
+    out[2] = e->taken_penalty;
+    return 0;
+}
+
+/* The baked clock's slow call. Translated code added its constant cost and the pending
+   penalty to the cycles before it branched here; take both back (the penalty follows
+   from the rest of the state, untouched), then run cc_block_hook's slow path. */
+static void block_hook_baked(void *uc, uint64_t address, uint32_t size, void *state,
+                             uint32_t charged_cycles)
+{
+    clock_state *s = (clock_state *)state;
+    uint32_t pc = (uint32_t)address;
+    uint64_t penalty = pc != s->fallthrough_address ? s->pending_penalty : 0;
+    s->cycles -= penalty + charged_cycles;
+    block_hook_slow(uc, pc, size, s);
+}
+
 /* Attach the inline clock through the rebuilt Unicorn's uc_cosim_set_clock; with
    profiling, s->profile must be allocated (cc_profile_enable). */
 int cc_inline_attach(void *uc, clock_state *s, void *set_clock, int profiling)
@@ -535,12 +573,17 @@ int cc_inline_attach(void *uc, clock_state *s, void *set_clock, int profiling)
         .pending_profile = offsetof(clock_state, pending_profile),
         .profile_executions = offsetof(block_profile, executions),
         .profile_taken = offsetof(block_profile, taken_penalty_cycles),
+        .block_cost = block_cost,
+        .slow_baked = block_hook_baked,
     };
     _Static_assert(offsetof(clock_state, stop_flags) == 64,
                    "the fields every block touches must fit one cache line");
     /* One 64-bit store writes block_address and block_size (little-endian host). */
     _Static_assert(offsetof(clock_state, block_size) == offsetof(clock_state, block_address) + 4,
                    "block_size must follow block_address");
+    _Static_assert(offsetof(clock_state, pending_penalty)
+                   == offsetof(clock_state, fallthrough_address) + 4,
+                   "pending_penalty must follow fallthrough_address");
     /* The first chunk holds the fallback cell new_cell hands out when memory runs out. */
     if (!s->cells) {
         cell_chunk *chunk = malloc(sizeof(cell_chunk));

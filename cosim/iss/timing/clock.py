@@ -25,7 +25,7 @@ import ctypes
 import enum
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from unicorn import UC_HOOK_BLOCK, Uc
 from unicorn.unicorn_py3.unicorn import uclib
@@ -42,7 +42,7 @@ from cosim.iss.unicorn_calls import (
 
 CLOCK_ENV_VAR = "COSIM_CLOCK"
 INLINE_CLOCK_ENV_VAR = "COSIM_INLINE_CLOCK"
-_INLINE_CLOCK_PATCH_LEVEL = 4
+_INLINE_CLOCK_PATCH_LEVEL = 5
 _NO_DEADLINE = (1 << 64) - 1
 
 
@@ -350,6 +350,10 @@ class CycleClock:
         self._seeded.clear()
         if self._library is not None:
             self._library.cc_flush(ctypes.byref(self.state))
+        if self.inline:
+            # Translated code carries the costs it was made with. (The binding's type
+            # information lacks ctl_flush_tb.)
+            cast(Any, self._uc).ctl_flush_tb()
 
     # --- counters -------------------------------------------------------------------
 
@@ -478,8 +482,11 @@ class CycleClock:
             status = self._library.cc_store(
                 ctypes.byref(self.state), tail.address, tail.size_bytes, tail.cycles,
                 tail.instructions, tail.taken_branch_penalty_cycles, int(tail.flags))
-            if status != 0:
+            if status < 0:
                 raise RuntimeError(f"the native clock could not store a block at {pc:#x}")
+            if status == 1 and self.inline:
+                # The inline clock bakes costs into translated code: retranslate.
+                self._uc.ctl_remove_cache(tail.address, tail.address + tail.size_bytes)
 
     # --- profiling ------------------------------------------------------------------
 
