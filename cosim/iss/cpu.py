@@ -30,6 +30,7 @@ from unicorn import arm_const as arm
 
 from cosim.iss.board import Board
 from cosim.iss.bus import PAGE_BYTES, MmioDevice, PeripheralBus
+from cosim.iss.cpu_inspection import FirmwareInspection
 from cosim.iss.debug_hooks import DebugHooks, WatchHit
 from cosim.iss.elf import ElfImage
 from cosim.iss.exception_engine import (
@@ -43,7 +44,7 @@ from cosim.iss.fast_return import fast_return_for
 from cosim.iss.faults import CpuFault, FaultInfo, FaultKind
 from cosim.iss.memory_map import MemoryMap
 from cosim.iss.mmio_access import MmioAccesses
-from cosim.iss.raw_callbacks import NativeMmio, RawCallbacks
+from cosim.iss.raw_callbacks import NativePages, RawCallbacks
 from cosim.iss.register_batch import CoreRegister, RegisterBatch
 from cosim.iss.run_outcome import Pause, Replay, RunResult, StopKind
 from cosim.iss.scheduler import CycleScheduler
@@ -62,13 +63,12 @@ UNICORN_CPU_MODELS = {  # board core -> Unicorn CPU model (never UC_MODE_MCLASS)
 WFI = 0xBF30
 WFE = 0xBF20
 _HINTS_AS_NOPS = (0xBF10, 0xBF40)  # YIELD, SEV: come as invalid instructions
-NativePages = Callable[[int], NativeMmio | None]  # page -> its native callbacks, if any
 REGISTER_NAMES = (*(f"r{i}" for i in range(13)), "sp", "lr", "pc", "xpsr")
 _REGISTER_IDS = (*(arm.UC_ARM_REG_R0 + i for i in range(13)), arm.UC_ARM_REG_SP,
                  arm.UC_ARM_REG_LR, arm.UC_ARM_REG_PC, arm.UC_ARM_REG_XPSR)
 
 
-class Cpu:
+class Cpu(FirmwareInspection):
     """A Cortex-M core of ``board`` running ``image``.
 
     ``console`` receives semihosting output. ``clock_kind`` picks the cycle clock: auto
@@ -178,8 +178,7 @@ class Cpu:
         self._reset_registers.write([0, 0, 0, initial_sp, 0, 0xFFFFFFFF, reset_vector & ~1])
 
     def attach(self, device: MmioDevice, native: NativePages | None = None) -> None:
-        """Put a memory-mapped device on the bus (before running); ``native`` gives the
-        C callbacks of pages a native fast path serves (cosim.sync.fastio)."""
+        """Put a memory-mapped device on the bus (before running), ``native`` pages too."""
         for page in self.bus.attach(device):
             self.callbacks.map_mmio(page, PAGE_BYTES, self.mmio.on_read, self.mmio.on_write,
                                     page, native(page) if native is not None else None)
@@ -258,19 +257,6 @@ class Cpu:
         """r0-r12, sp, lr, pc and xpsr."""
         values = self._core_registers.read()
         return dict(zip(REGISTER_NAMES, values, strict=True))
-
-    def read_words(self, symbol: str, count: int = 1) -> list[int]:
-        """``count`` 32-bit words of the firmware global ``symbol`` (KeyError if absent)."""
-        if self.image is None:
-            raise KeyError(f"no firmware loaded, so no symbol {symbol!r}")
-        raw = bytes(self.uc.mem_read(self.image.address_of(symbol), 4 * count))
-        return [int.from_bytes(raw[4 * i : 4 * i + 4], "little") for i in range(count)]
-
-    def describe(self, address: int) -> str:
-        """``function (file:line)`` for an address, or its hex form without symbols."""
-        if self.image is None:
-            return f"0x{address:08x}"
-        return str(self.image.locate(address))
 
     # --- the run loop ---------------------------------------------------------------
 

@@ -24,6 +24,8 @@ MmioWrite = Callable[[int, int, int, int], None]  # (offset, size_bytes, value, 
 InterruptHook = Callable[[int], None]  # (interrupt number)
 # (C read function, C write function, their region record with py_read and py_write)
 NativeMmio = tuple[ctypes.c_void_p, ctypes.c_void_p, Any]
+# A page's native callbacks, if a fast path serves it (cosim.sync.fastio: Cpu.attach)
+NativePages = Callable[[int], NativeMmio | None]
 
 # uint64_t (*)(uc_engine *, uint64_t offset, unsigned size, void *user) and its write
 # twin; ``user`` travels in the Python closure instead, so libunicorn gets NULL.
