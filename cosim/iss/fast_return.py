@@ -87,6 +87,7 @@ class FastReturn:
         self._python_hook = _PYTHON_HOOK(self._on_python_interrupt)
         state.python = ctypes.cast(self._python_hook, ctypes.c_void_p).value
         self._kept = (clock_state, engine)  # what the record points into stays alive
+        engine.state.native_pending_flag = state  # every pend clears nothing_pending
         self.hook = ctypes.cast(library.fast_interrupt_hook, ctypes.c_void_p)
 
     def _on_python_interrupt(self, _uc: object, number: int, _user: object) -> None:
@@ -103,7 +104,6 @@ class FastReturn:
                             and not cpu.scs.control.sleep_on_exit)
         state.nothing_pending = int(not exceptions.pending)
         state.active_count = len(exceptions.active)
-        exceptions.native_pending_flag = state
 
     def disable(self) -> None:
         """No more native returns in this run (a system register changed)."""

@@ -53,6 +53,8 @@ class BasicTimer(RegisterDevice):
         self.updates: list[int] = []  # cycles of update events
         self.matches: list[int] = []  # cycles of compare matches
         self.native: Any = None  # a FastIoW1c while the native path serves SR clears
+        # Event names formatted once, not at every overflow.
+        self._update_name, self._compare_name = f"{name} update", f"{name} compare"
         super().__init__(name, base)
 
     def flush_native(self) -> None:
@@ -159,7 +161,7 @@ class BasicTimer(RegisterDevice):
         remaining_counts = self.bank.values[ARR] + 1 - self._anchor_count
         self._overflow = self._scheduler.schedule(
             self._anchor_cycle + remaining_counts * prescale, self._on_overflow,
-            name=f"{self.name} update")
+            name=self._update_name)
 
     def _on_overflow(self, cycle: int) -> None:
         self.updates.append(cycle)
@@ -205,7 +207,7 @@ class BasicTimer(RegisterDevice):
         overflow = self._overflow
         if cycle is not None and (overflow is None or cycle < overflow.cycle):
             self._match = self._scheduler.schedule(cycle, self._on_match,
-                                                   name=f"{self.name} compare")
+                                                   name=self._compare_name)
 
     def _on_match(self, cycle: int) -> None:
         self.matches.append(cycle)
