@@ -164,10 +164,10 @@ static void cosim_gen_clock_baked(TCGContext *s, struct uc_struct *uc, uint64_t 
     TCGLabel *slow = gen_new_label(s);
     TCGLabel *done = gen_new_label(s);
     TCGv_ptr state = tcg_const_ptr(s, c->state);
-    TCGv_i32 bad = tcg_temp_new_i32(s);
     TCGv_i32 t = tcg_temp_new_i32(s);
     TCGv_i32 u = tcg_temp_new_i32(s);
     TCGv_i64 cycles = tcg_temp_new_i64(s);
+    TCGv_i64 flags = tcg_temp_new_i64(s);
     TCGv_i64 w = tcg_temp_new_i64(s);
     TCGv_i64 k64;
     TCGv_i32 k, here;
@@ -189,18 +189,16 @@ static void cosim_gen_clock_baked(TCGContext *s, struct uc_struct *uc, uint64_t 
     tcg_gen_add_i64(s, cycles, cycles, k64);
     tcg_temp_free_i64(s, k64);
     tcg_gen_st_i64(s, cycles, state, c->cycles);
-    tcg_gen_ld_i32(s, bad, state, c->attention);
-    tcg_gen_ld_i32(s, t, state, c->stop_requested);
-    tcg_gen_or_i32(s, bad, bad, t);
-    k = tcg_const_i32(s, 0);
+    /* attention and stop_requested side by side: one load tests both. */
+    tcg_gen_ld_i64(s, flags, state, c->attention);
+    k64 = tcg_const_i64(s, 0);
     patch[1] = tcg_last_op(s);
-    tcg_gen_or_i32(s, bad, bad, k);
-    tcg_temp_free_i32(s, k);
+    tcg_gen_or_i64(s, flags, flags, k64);
+    tcg_temp_free_i64(s, k64);
     tcg_gen_ld_i64(s, w, state, c->deadline);
     tcg_gen_setcond_i64(s, TCG_COND_GTU, w, cycles, w);
-    tcg_gen_extrl_i64_i32(s, t, w);
-    tcg_gen_or_i32(s, bad, bad, t);
-    tcg_gen_brcondi_i32(s, TCG_COND_NE, bad, 0, slow);
+    tcg_gen_or_i64(s, flags, flags, w);
+    tcg_gen_brcondi_i64(s, TCG_COND_NE, flags, 0, slow);
     tcg_temp_free_ptr(s, state);
 
     /* Commit: a new TCG basic block; only constants from here on. */
@@ -250,10 +248,10 @@ static void cosim_gen_clock_baked(TCGContext *s, struct uc_struct *uc, uint64_t 
     gen_set_label(s, done);
 
     tcg_temp_free_i64(s, w);
+    tcg_temp_free_i64(s, flags);
     tcg_temp_free_i64(s, cycles);
     tcg_temp_free_i32(s, u);
     tcg_temp_free_i32(s, t);
-    tcg_temp_free_i32(s, bad);
 }
 
 static void cosim_gen_clock(TCGContext *s, struct uc_struct *uc, uint64_t pc,
@@ -288,7 +286,7 @@ static void cosim_patch_clock(struct uc_struct *uc, uint64_t pc, uint32_t size,
         cost[0] = cost[1] = cost[2] = 0;
     }
     op[0]->args[1] = (TCGArg)cost[0];
-    op[1]->args[1] = (TCGArg)(int32_t)unknown;
+    op[1]->args[1] = (TCGArg)unknown;
     op[2]->args[1] = (TCGArg)cost[1];
     op[3]->args[1] = (TCGArg)(start | (uint64_t)size << 32);
     op[4]->args[1] = (TCGArg)((uint32_t)(start + size) | (uint64_t)cost[2] << 32);

@@ -37,7 +37,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-PATCH_LEVEL = 5
+PATCH_LEVEL = 6
 
 _SLOW_PATH_EXIT = '''
 /* cosim: an exit requested during a slow-path access (an MMIO callback's emu_stop, an
@@ -178,7 +178,9 @@ struct uc_cosim_clock {
     void *(*new_cell)(void *state);
     void (*slow)(void *uc, uint64_t address, uint32_t size, void *cell);
     uint32_t cycles, instructions, deadline, attention, stop_requested;
-    uint32_t block_address, fallthrough, pending_penalty; /* block_size follows address */
+    /* stop_requested follows attention, block_size block_address, pending_penalty
+       fallthrough. */
+    uint32_t block_address, fallthrough, pending_penalty;
     uint32_t entry_instructions, entry_cycles, entry_taken_penalty, entry_flags;
     uint32_t no_entry_flag; /* set in the entry a cell points to until the slow call */
     uint32_t profiling; /* nonzero: also count executions and taken-branch penalties */

@@ -581,6 +581,8 @@ int cc_inline_attach(void *uc, clock_state *s, void *set_clock, int profiling)
     /* One 64-bit store writes block_address and block_size (little-endian host). */
     _Static_assert(offsetof(clock_state, block_size) == offsetof(clock_state, block_address) + 4,
                    "block_size must follow block_address");
+    _Static_assert(offsetof(clock_state, stop_requested) == offsetof(clock_state, attention) + 4,
+                   "stop_requested must follow attention (one load tests both)");
     _Static_assert(offsetof(clock_state, pending_penalty)
                    == offsetof(clock_state, fallthrough_address) + 4,
                    "pending_penalty must follow fallthrough_address");
