@@ -68,6 +68,7 @@ class FastReturn:
         self._library = library
         engine = cpu.engine
         self._exceptions = engine.state
+        self._clock, self._control = cpu.clock, cpu.scs.control
         state = self.state = FastReturnState()
         clock_state = cpu.clock.state
         base = ctypes.addressof(clock_state)
@@ -98,11 +99,11 @@ class FastReturn:
 
     def prepare(self, exact: bool) -> None:
         """Before a run: whether it may return natively, and what Python knows now."""
-        cpu, exceptions = self._cpu, self._exceptions
-        state = self.state
-        state.enabled = int(not exact and cpu.debug is None and not cpu.clock.profiling
-                            and not cpu.scs.control.sleep_on_exit)
-        state.nothing_pending = int(not exceptions.pending)
+        cpu, exceptions, state = self._cpu, self._exceptions, self.state
+        # (bools into the record's ints: ctypes stores True as 1)
+        state.enabled = not exact and cpu.debug is None and not self._clock.profiling \
+            and not self._control.sleep_on_exit
+        state.nothing_pending = not exceptions.pending
         state.active_count = len(exceptions.active)
 
     def disable(self) -> None:
