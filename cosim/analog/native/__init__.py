@@ -194,11 +194,6 @@ class NativeDopri5:
         return np.array(self._state.y[:self._n])
 
     @property
-    def g(self) -> list[float]:
-        """The event values at :attr:`t`."""
-        return list(self._state.g[:self._model.n_events])
-
-    @property
     def h_abs(self) -> float:
         """Step size (s) the next step will try."""
         return float(self._state.h_abs)
@@ -220,7 +215,7 @@ class NativeDopri5:
 
     @property
     def steps(self) -> int:
-        """Accepted steps so far."""
+        """Accepted steps of every integration this object ran."""
         return int(self._state.steps)
 
     def run(self) -> int | None:
