@@ -15,6 +15,38 @@ struct cosim_clock_patch {
     TCGOp *op[7];
 };
 
+/* The call to cosim's slow path: (uc, pc, size, pointer) and, when charged_op is not
+   NULL, the cycles charged before it; the size and the cycles are patched in later. */
+static void cosim_gen_slow_call(TCGContext *s, struct uc_struct *uc, uint64_t pc, void *func,
+                                void *pointer, TCGOp **size_op, TCGOp **charged_op)
+{
+    TCGTemp *args[5];
+    TCGv_ptr tuc = tcg_const_ptr(s, uc);
+    TCGv_i64 tpc = tcg_const_i64(s, pc);
+    TCGv_i32 tsize = tcg_const_i32(s, 0);
+    TCGv_ptr tpointer;
+    TCGv_i32 tcharged = NULL;
+    *size_op = tcg_last_op(s);
+    tpointer = tcg_const_ptr(s, pointer);
+    args[0] = tcgv_ptr_temp(s, tuc);
+    args[1] = tcgv_i64_temp(s, tpc);
+    args[2] = tcgv_i32_temp(s, tsize);
+    args[3] = tcgv_ptr_temp(s, tpointer);
+    if (charged_op != NULL) {
+        tcharged = tcg_const_i32(s, 0);
+        *charged_op = tcg_last_op(s);
+        args[4] = tcgv_i32_temp(s, tcharged);
+    }
+    tcg_gen_callN(s, func, NULL, charged_op != NULL ? 5 : 4, args);
+    if (tcharged != NULL) {
+        tcg_temp_free_i32(s, tcharged);
+    }
+    tcg_temp_free_ptr(s, tpointer);
+    tcg_temp_free_i32(s, tsize);
+    tcg_temp_free_i64(s, tpc);
+    tcg_temp_free_ptr(s, tuc);
+}
+
 /* The counting clock (while profiling) at a block's start: cosim's block hook fast path, with
    one branch to the slow call (a cell not yet pointing at its block's entry, attention,
    a stop request, a deadline inside the block), which finds the state untouched. cosim resets
@@ -115,24 +147,7 @@ static void cosim_gen_clock_counting(TCGContext *s, struct uc_struct *uc, uint64
 
     gen_set_label(s, slow);
     ops->pc_sync(db, cpu); /* the hook may stop the CPU here */
-    {
-        TCGv_ptr tuc = tcg_const_ptr(s, uc);
-        TCGv_i64 tpc = tcg_const_i64(s, pc);
-        TCGv_i32 tsize = tcg_const_i32(s, 0);
-        TCGv_ptr tcell;
-        TCGTemp *args[4];
-        patch[2] = tcg_last_op(s);
-        tcell = tcg_const_ptr(s, cell);
-        args[0] = tcgv_ptr_temp(s, tuc);
-        args[1] = tcgv_i64_temp(s, tpc);
-        args[2] = tcgv_i32_temp(s, tsize);
-        args[3] = tcgv_ptr_temp(s, tcell);
-        tcg_gen_callN(s, (void *)c->slow, NULL, 4, args);
-        tcg_temp_free_ptr(s, tcell);
-        tcg_temp_free_i32(s, tsize);
-        tcg_temp_free_i64(s, tpc);
-        tcg_temp_free_ptr(s, tuc);
-    }
+    cosim_gen_slow_call(s, uc, pc, (void *)c->slow, cell, &patch[2], NULL);
     gen_set_label(s, done);
 
     tcg_temp_free_i64(s, v);
@@ -222,29 +237,7 @@ static void cosim_gen_clock_baked(TCGContext *s, struct uc_struct *uc, uint64_t 
 
     gen_set_label(s, slow);
     ops->pc_sync(db, cpu); /* the hook may stop the CPU here */
-    {
-        TCGv_ptr tuc = tcg_const_ptr(s, uc);
-        TCGv_i64 tpc = tcg_const_i64(s, pc);
-        TCGv_i32 tsize, tcharged;
-        TCGv_ptr tstate;
-        TCGTemp *args[5];
-        tsize = tcg_const_i32(s, 0);
-        patch[5] = tcg_last_op(s);
-        tstate = tcg_const_ptr(s, c->state);
-        tcharged = tcg_const_i32(s, 0);
-        patch[6] = tcg_last_op(s);
-        args[0] = tcgv_ptr_temp(s, tuc);
-        args[1] = tcgv_i64_temp(s, tpc);
-        args[2] = tcgv_i32_temp(s, tsize);
-        args[3] = tcgv_ptr_temp(s, tstate);
-        args[4] = tcgv_i32_temp(s, tcharged);
-        tcg_gen_callN(s, (void *)c->slow_baked, NULL, 5, args);
-        tcg_temp_free_i32(s, tcharged);
-        tcg_temp_free_ptr(s, tstate);
-        tcg_temp_free_i32(s, tsize);
-        tcg_temp_free_i64(s, tpc);
-        tcg_temp_free_ptr(s, tuc);
-    }
+    cosim_gen_slow_call(s, uc, pc, (void *)c->slow_baked, c->state, &patch[5], &patch[6]);
     gen_set_label(s, done);
 
     tcg_temp_free_i64(s, w);
