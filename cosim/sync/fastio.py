@@ -150,12 +150,14 @@ class FastIo:
         scheduler.complete_native = lambda: complete(pointer)
 
     def __del__(self) -> None:
+        # The devices may outlive this: fold their logs in first; the frees leave empty
+        # logs behind (length and capacity 0), never a dangling one.
         for dac in self.dacs:
-            if dac.native is not None:
-                self._lib.fio_dac_free(ctypes.addressof(dac.native))
+            dac.flush_native()
+            self._lib.fio_dac_free(ctypes.addressof(dac.native))
         for adc in self.adcs:
-            if adc.native is not None:
-                self._lib.fio_adc_free(ctypes.addressof(adc.native))
+            adc.flush_native()
+            self._lib.fio_adc_free(ctypes.addressof(adc.native))
 
     # --- set-up -------------------------------------------------------------------
 
