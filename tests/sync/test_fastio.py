@@ -249,3 +249,29 @@ def test_an_event_ending_in_c_takes_its_turn_among_the_scheduled_ones() -> None:
     # ... unless nothing else is left.
     native.due_cycle = 300
     assert scheduler.next_cycle(waking=True) == 300
+
+
+def test_a_run_stopped_while_a_conversion_ends_in_c(monkeypatch: pytest.MonkeyPatch,
+                                                    control_loop: Path) -> None:
+    # Stop 50 cycles into a conversion (it ends in C, 100 cycles after its start): the
+    # registers show it busy, as in Python; going on, or resetting, changes nothing.
+    reference = _loop(monkeypatch, "plant", control_loop)
+    adc = reference.devices["ADC0"]
+    assert isinstance(adc, Adc)
+    inside = adc.samples[3].cycle + 50
+    stopped = {}
+    for mode in ("1", "plant"):
+        monkeypatch.setenv(FASTIO_ENV_VAR, mode)
+        sim = Simulation("generic-m3", control_loop, RlcLowPass(), wiring=LOOP_WIRING,
+                         console=lambda _text: None)
+        sim.run(until_cycles=inside, sync_plant=False)  # (a sync would split the ZOH step)
+        stopped[mode] = (sim.devices["ADC0"].dump(sim.cycles), len(sim.devices["ADC0"].samples))
+        sim.run(until_s=0.02)
+        assert _observed(sim) == _observed(reference)
+        if mode == "1":
+            sim.reset()
+            sim.run(until_cycles=inside, sync_plant=False)
+            assert (sim.devices["ADC0"].dump(sim.cycles), len(sim.devices["ADC0"].samples)) \
+                == stopped["1"]
+    assert stopped["1"] == stopped["plant"]
+    assert stopped["1"][1] == 3  # the fourth conversion has not ended yet
