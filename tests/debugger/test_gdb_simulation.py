@@ -20,6 +20,7 @@ from cosim.analog.models.rlc_lowpass import RlcLowPass
 from cosim.debugger.cpu_target import SimulationTarget
 from cosim.debugger.server import GdbServer
 from cosim.iss.cpu import StopKind
+from cosim.iss.elf import ElfImage
 from cosim.sync.simulation import Simulation
 from tests.conftest import ROOT
 
@@ -27,6 +28,7 @@ Firmware = Callable[[str, str], Path]
 GDB = shutil.which("gdb-multiarch")
 pytestmark = pytest.mark.skipif(GDB is None, reason="gdb-multiarch is not installed")
 WIRING = {"DAC0.out": "v_in", "ADC0.ch0": "v_out"}
+ENDLESS_STEPS = 0xFFFF_FFFF  # control_loop.c steps (10 kHz): about five days
 
 
 @dataclass
@@ -173,8 +175,12 @@ def test_detach_then_run_to_completion(session: Session) -> None:
 
 
 def test_interrupt_stops_a_free_running_target(firmware: Firmware) -> None:
-    elf = firmware("generic-m3", "examples/control_loop")  # 1 s of simulated time
-    sim = Simulation("generic-m3", elf, RlcLowPass(), wiring=WIRING, console=lambda _t: None)
+    elf = firmware("generic-m3", "examples/control_loop")
+    # Steps enough for days of simulated time: the interrupt, not the end, stops it,
+    # however fast the simulation runs.
+    endless = ElfImage.load(elf).with_initial_values({"control_steps": ENDLESS_STEPS})
+    sim = Simulation("generic-m3", endless, RlcLowPass(), wiring=WIRING,
+                     console=lambda _t: None)
     server = GdbServer(SimulationTarget(sim))
     thread = threading.Thread(target=server.serve_forever, daemon=True)
     thread.start()
@@ -189,7 +195,7 @@ def test_interrupt_stops_a_free_running_target(firmware: Firmware) -> None:
         active.command("-exec-interrupt")
         stop = active.stopped()
         assert stop.get("signal-name") == "SIGINT"
-        assert 0 < sim.cpu.cycles < 50_000_000
+        assert 0 < sim.cpu.read_words("steps_done", 1)[0] < ENDLESS_STEPS
     finally:
         gdb.exit()
         server.close()
