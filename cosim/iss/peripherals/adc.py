@@ -29,7 +29,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from cosim.iss.peripherals.device import IrqLine, RegisterDevice
+from cosim.iss.peripherals.device import IrqLine, NativeServedDevice, RegisterDevice
 from cosim.iss.peripherals.ports import AnalogSource
 from cosim.iss.scheduler import CycleScheduler, ScheduledEvent
 from cosim.iss.system.registers import Access, Register, RegisterBank
@@ -59,7 +59,7 @@ class _Registers:
     chsel = 0
 
 
-class Adc(RegisterDevice):
+class Adc(NativeServedDevice):
     """The ADC; ``sources[n]`` is the input of channel n."""
 
     def __init__(self, name: str, base: int, *, scheduler: CycleScheduler, irq: IrqLine | None,
@@ -172,31 +172,13 @@ class Adc(RegisterDevice):
             self._pending = self._scheduler.schedule(cycle + self.conversion_cycles,
                                                      self._complete, name=self._eoc_name)
 
-    def read(self, address: int, size_bytes: int, now_cycles: int) -> int:
-        """A software read."""
-        if self.native is not None:
-            self.flush_native()
-        return super().read(address, size_bytes, now_cycles)
-
     def write(self, address: int, size_bytes: int, value: int, now_cycles: int) -> None:
         """A software write."""
         if self.native is not None:
             self.flush_native()
             if self._ending_in_c():
                 self._hand_to_scheduler()
-        super().write(address, size_bytes, value, now_cycles)
-
-    def peek(self, address: int, now_cycles: int) -> int:
-        """A register's value without read side effects."""
-        if self.native is not None:
-            self.flush_native()
-        return super().peek(address, now_cycles)
-
-    def dump(self, now_cycles: int) -> list[tuple[str, int, int]]:
-        """``(register, address, value)`` of every readable register."""
-        if self.native is not None:
-            self.flush_native()
-        return super().dump(now_cycles)
+        RegisterDevice.write(self, address, size_bytes, value, now_cycles)
 
     def _write_chsel(self, value: int, _now: int) -> None:
         self._registers.chsel = value

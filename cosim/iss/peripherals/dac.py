@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from cosim.iss.peripherals.device import RegisterDevice
+from cosim.iss.peripherals.device import NativeServedDevice
 from cosim.iss.peripherals.ports import AnalogSink
 from cosim.iss.scheduler import CycleScheduler, ScheduledEvent
 from cosim.iss.system.registers import Register, RegisterBank
@@ -34,7 +34,7 @@ from cosim.iss.system.registers import Register, RegisterBank
 FULL_SCALE = 4095
 
 
-class Dac(RegisterDevice):
+class Dac(NativeServedDevice):
     """The DAC; ``sink`` receives the output voltage."""
 
     def __init__(self, name: str, base: int, *, scheduler: CycleScheduler, sink: AnalogSink,
@@ -88,30 +88,6 @@ class Dac(RegisterDevice):
             self._writes += zip(native.log_cycles[:count], native.log_volts[:count],
                                 strict=True)
             native.log_len = 0
-
-    def read(self, address: int, size_bytes: int, now_cycles: int) -> int:
-        """A software read."""
-        if self.native is not None:
-            self.flush_native()
-        return super().read(address, size_bytes, now_cycles)
-
-    def write(self, address: int, size_bytes: int, value: int, now_cycles: int) -> None:
-        """A software write."""
-        if self.native is not None:
-            self.flush_native()
-        super().write(address, size_bytes, value, now_cycles)
-
-    def peek(self, address: int, now_cycles: int) -> int:
-        """A register's value without read side effects."""
-        if self.native is not None:
-            self.flush_native()
-        return super().peek(address, now_cycles)
-
-    def dump(self, now_cycles: int) -> list[tuple[str, int, int]]:
-        """``(register, address, value)`` of every readable register."""
-        if self.native is not None:
-            self.flush_native()
-        return super().dump(now_cycles)
 
     def _write_cr(self, value: int, _now: int) -> None:
         if self.native is not None:

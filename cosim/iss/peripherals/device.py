@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 from cosim.iss.system.registers import RegisterBank
 
@@ -69,3 +70,40 @@ class RegisterDevice:
     def register_map(self) -> list[tuple[str, int, str]]:
         """``(name, offset, description)`` of every register, for headers and docs."""
         return [(r.name, r.offset, r.description) for r in self.bank.registers.values()]
+
+
+class NativeServedDevice(RegisterDevice):
+    """A register device some of whose accesses a native path may serve
+    (:mod:`cosim.sync.fastio` sets ``native``, its record). What the native path did waits
+    in that record until :meth:`flush_native` folds it in, which every Python access does
+    first, so Python always sees the device as if it had served everything itself."""
+
+    native: Any = None
+
+    def flush_native(self) -> None:
+        """Fold the native record into this object (``native`` is set)."""
+        raise NotImplementedError
+
+    def read(self, address: int, size_bytes: int, now_cycles: int) -> int:
+        """A software read."""
+        if self.native is not None:
+            self.flush_native()
+        return super().read(address, size_bytes, now_cycles)
+
+    def write(self, address: int, size_bytes: int, value: int, now_cycles: int) -> None:
+        """A software write."""
+        if self.native is not None:
+            self.flush_native()
+        super().write(address, size_bytes, value, now_cycles)
+
+    def peek(self, address: int, now_cycles: int) -> int:
+        """A register's value without read side effects."""
+        if self.native is not None:
+            self.flush_native()
+        return super().peek(address, now_cycles)
+
+    def dump(self, now_cycles: int) -> list[tuple[str, int, int]]:
+        """``(register, address, value)`` of every readable register."""
+        if self.native is not None:
+            self.flush_native()
+        return super().dump(now_cycles)
