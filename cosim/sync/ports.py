@@ -6,8 +6,8 @@ from __future__ import annotations
 from cosim.sync.plant_runner import PlantRunner
 
 
-class PlantOutputPort:
-    """A plant output seen by an ADC channel (an AnalogSource)."""
+class _PlantPort:
+    """One signal of a plant, by its index, through the runner that owns the plant."""
 
     def __init__(self, runner: PlantRunner, index: int) -> None:
         self._runner = runner
@@ -15,13 +15,17 @@ class PlantOutputPort:
 
     @property
     def runner(self) -> PlantRunner:
-        """The plant runner this port reads."""
+        """The plant runner behind this port."""
         return self._runner
 
     @property
     def index(self) -> int:
-        """The plant output's index."""
+        """The plant signal's index (an output's or an input's)."""
         return self._index
+
+
+class PlantOutputPort(_PlantPort):
+    """A plant output seen by an ADC channel (an AnalogSource)."""
 
     def sample_V(self, now_cycles: int) -> float:
         """The output at ``now_cycles``, in its own unit (volts for an ADC input)."""
@@ -29,7 +33,7 @@ class PlantOutputPort:
         return self._runner.output(self._index)
 
 
-class PlantInputPort:
+class PlantInputPort(_PlantPort):
     """A plant input driven by a DAC, a GPIO pin or a PWM channel.
 
     A logic level maps to ``high_value`` or ``low_value`` (for example a valve command
@@ -38,20 +42,9 @@ class PlantInputPort:
 
     def __init__(self, runner: PlantRunner, index: int, *, high_value: float = 1.0,
                  low_value: float = 0.0) -> None:
-        self._runner = runner
-        self._index = index
+        super().__init__(runner, index)
         self.high_value = high_value
         self.low_value = low_value
-
-    @property
-    def runner(self) -> PlantRunner:
-        """The plant runner this port drives."""
-        return self._runner
-
-    @property
-    def index(self) -> int:
-        """The plant input's index."""
-        return self._index
 
     def drive_V(self, now_cycles: int, value_V: float) -> None:
         """Hold the input at ``value_V`` from ``now_cycles`` on."""
