@@ -33,7 +33,8 @@ setup: toolchain $(STAMP) $(UNICORN_STAMP)
 toolchain:
 	./scripts/install-toolchain.sh
 
-$(STAMP): pyproject.toml setup.py $(wildcard cosim/iss/*.c cosim/iss/timing/*.c)
+# Every native helper's C source: a changed one is rebuilt by the editable install.
+$(STAMP): pyproject.toml setup.py $(shell find cosim -name '*.c')
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q -e '.[dev]'
