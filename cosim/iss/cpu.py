@@ -54,14 +54,13 @@ from cosim.iss.system.scb import HFSR_FORCED
 from cosim.iss.system.scs import SystemControlSpace
 from cosim.iss.timing.clock import CycleClock, StopReason, clock_for, requested_clock_kind
 from cosim.iss.timing.cost_model import BlockCost, BlockFlags, CostModel, core_timing
+from cosim.iss.wfi import WFE, executed_wfi
 
 UNICORN_CPU_MODELS = {  # board core -> Unicorn CPU model (never UC_MODE_MCLASS)
     "cortex-m0": arm.UC_CPU_ARM_CORTEX_M0,
     "cortex-m3": arm.UC_CPU_ARM_CORTEX_M3,
     "cortex-m4f": arm.UC_CPU_ARM_CORTEX_M4,
 }
-WFI = 0xBF30
-WFE = 0xBF20
 _HINTS_AS_NOPS = (0xBF10, 0xBF40)  # YIELD, SEV: come as invalid instructions
 REGISTER_NAMES = (*(f"r{i}" for i in range(13)), "sp", "lr", "pc", "xpsr")
 _REGISTER_IDS = (*(arm.UC_ARM_REG_R0 + i for i in range(13)), arm.UC_ARM_REG_SP,
@@ -124,6 +123,7 @@ class Cpu(FirmwareInspection):
         self._pause: Pause | None = None
         self._running_exact = False  # the current run has an `until` or a count
         self._wfi_at: dict[int, bool] = {}  # whether a WFI is at an address (code_changed clears)
+        self._sleep_pc: int | None = None  # PC while asleep: nothing runs, so it stays
         self._fault: FaultInfo | None = None
         # emu_start always needs an `until`. Unicorn looks that address up on every call,
         # which costs a TLB fill unless it is mapped: use the last halfword of flash,
@@ -164,7 +164,7 @@ class Cpu(FirmwareInspection):
         self.clock.set_counters(0, 0)
         self.clock.state.pending_penalty = 0
         self.clock.state.block_size = 0
-        self.sleeping = False
+        self.sleeping, self._sleep_pc = False, None
         self._deferred_return = None
         self._until = self._no_until
         self._resume_block = None
@@ -241,6 +241,7 @@ class Cpu(FirmwareInspection):
     def set_pc(self, address: int) -> None:
         """Continue at ``address`` (a debugger's jump): planned replays and stops go."""
         self._pc.set(address & ~1)
+        self._sleep_pc = None
         self.mmio.cancel_replay()
         self._resume_block = None
         self._until, self._until_block = self._no_until, None
@@ -278,7 +279,7 @@ class Cpu(FirmwareInspection):
                 self.resets += 1
                 self.reset()
                 continue
-            self._take_exceptions()
+            handler_pc = self._take_exceptions()
             if until_cycles is not None and now >= until_cycles:
                 return self._result(StopKind.CYCLE_LIMIT, None)
             target = scheduler.next_cycle(self.sleeping)
@@ -289,7 +290,7 @@ class Cpu(FirmwareInspection):
                     return self._result(StopKind.IDLE, None)
                 self.clock.add_sleep_cycles(max(0, target - now))  # sleep straight to the event
                 continue
-            exit_code = self._execute(target)
+            exit_code = self._execute(target, pc=handler_pc)
             if exit_code is not None:
                 return self._result(StopKind.EXIT, exit_code)
 
@@ -336,12 +337,14 @@ class Cpu(FirmwareInspection):
         return RunResult(stop, exit_code, cycles, self.clock.instructions,
                          cycles / self.board.clock_hz)
 
-    def _take_exceptions(self) -> None:
-        engine = self.engine
+    def _take_exceptions(self) -> int | None:
+        """Take what preempts; returns PC when the last thing done was an entry (the
+        handler's address, known without reading it back)."""
+        engine, handler_pc = self.engine, None
         if not engine.state.pending:
             # Nothing to take, nothing to wake for, nothing held off: the common turn.
             self.clock.set_stop_flags(BlockFlags.NONE)
-            return
+            return None
         while True:
             number = engine.preempting()
             if number is None:
@@ -350,15 +353,18 @@ class Cpu(FirmwareInspection):
                 if self._deferred_return is not None:
                     # Woken from sleep-on-exit: chain straight in on the thread's frame.
                     cost = engine.tail_chain(0, number, self._deferred_return)
-                    self._deferred_return = None
+                    self._deferred_return, handler_pc = None, None
                 else:
-                    cost = engine.enter(number, self._pc.get())
+                    # Asleep, PC is where the stop left it: no register read needed.
+                    at = self._sleep_pc if self.sleeping else None
+                    cost = engine.enter(number, self._pc.get() if at is None else at)
+                    handler_pc = engine.vector(number) & ~1
             except StackingError as error:
                 raise self._stacking_fault(error, self.pc) from None
             self.clock.add_cycles(cost)
             # The handler runs now: a replay or an exact stop planned for the interrupted
             # code no longer applies (the access reruns when the code does).
-            self.sleeping = False
+            self.sleeping, self._sleep_pc = False, None
             self.mmio.cancel_replay()
             self._resume_block = None
             self._until, self._until_block = self._no_until, None
@@ -366,8 +372,9 @@ class Cpu(FirmwareInspection):
             _primask, basepri, faultmask = engine.masks()
             # WFI wakes for an interrupt that would be taken if PRIMASK were clear.
             if self.scs.state.preempting(0, basepri, faultmask) is not None:
-                self.sleeping = False
+                self.sleeping, self._sleep_pc = False, None
         self._refresh_stop_flags()
+        return handler_pc
 
     def _refresh_stop_flags(self) -> None:
         # An exception held off by the execution priority is taken as soon as a masking
@@ -375,10 +382,10 @@ class Cpu(FirmwareInspection):
         masked = self.engine.pending_but_masked()
         self.clock.set_stop_flags(BlockFlags.MASK_CHANGE if masked else BlockFlags.NONE)
 
-    def _execute(self, target: int | None, count: int = 0) -> int | None:
-        """Run towards ``target`` (or ``count`` instructions); returns an exit code when
-        the firmware exits."""
-        pc = self._pc.get()
+    def _execute(self, target: int | None, count: int = 0, pc: int | None = None) -> int | None:
+        """Run towards ``target`` (or ``count`` instructions) from ``pc`` (None: read it);
+        returns an exit code when the firmware exits."""
+        pc = self._pc.get() if pc is None else pc
         while True:
             outcome = self._emulate(target, pc, count)
             if outcome is not Replay.NOW:
@@ -446,6 +453,7 @@ class Cpu(FirmwareInspection):
             return self._breakpoint(pc)
         elif pause is Pause.SLEEP:
             self.sleeping = self.engine.state.highest_pending() is None
+            self._sleep_pc = pc
         elif pause is Pause.BREAKPOINT:
             self._debug_stop = StopKind.BREAKPOINT
             if self.debug is not None:
@@ -460,8 +468,8 @@ class Cpu(FirmwareInspection):
                 self.debug.watch_suspended = False
             self._debug_stop = StopKind.WATCHPOINT
             return exit_code
-        elif self._executed_wfi(pc, last_block):
-            self.sleeping = True
+        elif executed_wfi(self.uc, self._wfi_at, pc, last_block):
+            self.sleeping, self._sleep_pc = True, pc
         elif pc == self._no_until:
             raise self._fault_error(FaultInfo(
                 FaultKind.UNMAPPED_FETCH, pc, pc,
@@ -472,17 +480,6 @@ class Cpu(FirmwareInspection):
         elif reason is StopReason.MISS_FAILED:
             raise self._fault_error(FaultInfo(FaultKind.CLOCK, pc, detail="block cost failed"))
         return None
-
-    def _executed_wfi(self, pc: int, block: BlockCost | None) -> bool:
-        """Unicorn ends a run after WFI with PC past it: the WFI must be in the block that
-        ran (a run that reached its `until` at a block's start may follow a WFI too)."""
-        if block is None or not block.address <= pc - 2 < block.address + block.size_bytes:
-            return False
-        known = self._wfi_at.get(pc - 2)
-        if known is None:  # read once per address: a sleeping loop stops here every turn
-            known = int.from_bytes(self.uc.mem_read(pc - 2, 2), "little") == WFI
-            self._wfi_at[pc - 2] = known
-        return known
 
     def _on_clock_stop(self, reason: StopReason, pc: int, target: int | None) -> int | None:
         clock = self.clock
@@ -555,7 +552,7 @@ class Cpu(FirmwareInspection):
                   and engine.state.active == [returning]):
                 engine.state.deactivate(returning)
                 self._deferred_return = exc_return
-                self.sleeping = True
+                self.sleeping, self._sleep_pc = True, None
             else:
                 self.clock.add_cycles(engine.unstack(returning, exc_return))
         except InvalidExcReturn as invalid:

@@ -232,10 +232,13 @@ class ExceptionEngine:
     def _native_call(self, function: Any, *arguments: int) -> None:
         handle, config, frame_out = self._native_pointers
         status = function(handle, config, *arguments, frame_out)
+        if status != _FRAME_OK:
+            self._native_failed(status)
+
+    def _native_failed(self, status: int) -> None:
         if status == _FRAME_OUTSIDE_SRAM:
             raise StackingError(self._frame_out.value)
-        if status != _FRAME_OK:
-            raise RuntimeError(f"Unicorn refused a register access stacking a frame ({status})")
+        raise RuntimeError(f"Unicorn refused a register access stacking a frame ({status})")
 
     # --- queries ------------------------------------------------------------------
 
@@ -308,9 +311,14 @@ class ExceptionEngine:
 
     def enter(self, number: int, return_address: int) -> int:
         """Stack a frame and branch to the handler of ``number``; returns cycles charged."""
-        if self._native is not None:
-            self._native_call(self._native.fr_enter, number, return_address,
-                              self.vector(number), (self.scb.ccr >> 9) & 1)
+        native = self._native
+        if native is not None:
+            # _native_call inlined: entry is on every interrupt's path.
+            handle, config, frame_out = self._native_pointers
+            status = native.fr_enter(handle, config, number, return_address,
+                                     self.vector(number), (self.scb.ccr >> 9) & 1, frame_out)
+            if status != _FRAME_OK:
+                self._native_failed(status)
             self.state.activate(number)
             return self.costs.entry_cycles
         control, xpsr, msp, psp = self._mode.read()

@@ -164,17 +164,22 @@ class BasicTimer(RegisterDevice):
             name=self._update_name)
 
     def _on_overflow(self, cycle: int) -> None:
+        # Every wake of a periodic loop comes here: _schedule's work is done inline (the
+        # timer is enabled, or this event would have been cancelled).
         self.updates.append(cycle)
-        self.flush_native()
-        self.bank.values[SR] |= SR_UIF
-        if self.bank.values[DIER] & DIER_UIE and self._irq is not None:
+        native, values = self.native, self.bank.values
+        if native is not None and native.pending_clear:
+            self.flush_native()
+        values[SR] |= SR_UIF
+        if values[DIER] & DIER_UIE and self._irq is not None:
             self._irq.pend()
         self._anchor_cycle = cycle
         self._anchor_count = 0
-        self._overflow = None
-        self._schedule()
-        if self.bank.values[DIER] & DIER_CC1IE:
-            if self.bank.values[CCR1] == 0:
+        self._overflow = self._scheduler.schedule(
+            cycle + (values[ARR] + 1) * (values[PSC] + 1), self._on_overflow,
+            name=self._update_name)
+        if values[DIER] & DIER_CC1IE:
+            if values[CCR1] == 0:
                 self._on_match(cycle)     # the counter changes to 0 right here
             else:
                 self._schedule_match(cycle)

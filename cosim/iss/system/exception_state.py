@@ -113,7 +113,7 @@ class ExceptionState:
         priority = THREAD_PRIORITY
         for number in self.active:
             priority = min(priority, self.group_priority(self.priority(number)))
-        if basepri & self.priority_mask:
+        if basepri and basepri & self.priority_mask:  # (BASEPRI 0: no property call)
             priority = min(priority, self.group_priority(basepri & self.priority_mask))
         if primask & 1:
             priority = min(priority, 0)
