@@ -43,6 +43,7 @@ typedef struct {
     int fp_ids[FP_WORDS];      /* s0-s15, fpscr */
     int sp_ids[2];             /* MSP, PSP */
     int xpsr_id, control_id, lr_id, pc_id, nzcv_id;
+    int mask_ids[3];           /* PRIMASK, BASEPRI, FAULTMASK (fr_take) */
 } frame_config;
 
 static int read_regs(void *uc, const frame_config *c, const int *ids, uint32_t *out, int n)
@@ -112,6 +113,43 @@ int fr_enter(void *uc, const frame_config *c, uint32_t number, uint32_t return_a
     uint32_t values[6] = {frame, control & ~(CONTROL_SPSEL | CONTROL_FPCA), new_xpsr,
                           exc_return, handler | 1u, new_xpsr & NZCV_MASK};
     return write_regs(uc, c, ids, values, 6) != 0 ? 2 : 0;
+}
+
+/* The preempting part of an 8-bit priority under PRIGROUP (negative ones are fixed). */
+static int32_t group_priority(int32_t priority, uint32_t prigroup)
+{
+    if (priority < 0)
+        return priority;
+    return priority & ~((2 << prigroup) - 1) & 0xFF;
+}
+
+/* Take exception `number` if it preempts now, as ExceptionState.preempting decides:
+   `group` is its group priority, `active_priority` the execution priority the active
+   exceptions give (256 with none); PRIMASK, BASEPRI and FAULTMASK are read here, and
+   with `read_pc` the return address is the current PC, which saves the caller its
+   register calls on every wake. Returns 3 when it does not preempt (nothing written),
+   else as fr_enter. */
+int fr_take(void *uc, const frame_config *c, int32_t group, int32_t active_priority,
+            uint32_t priority_mask, uint32_t prigroup, uint32_t number, uint32_t read_pc,
+            uint32_t return_address, uint32_t handler, uint32_t stkalign,
+            uint32_t *frame_out)
+{
+    uint32_t masks[3];
+    if (read_regs(uc, c, c->mask_ids, masks, 3) != 0)
+        return 2;
+    int32_t current = active_priority;
+    uint32_t basepri = masks[1] & priority_mask;
+    if (basepri && group_priority((int32_t)basepri, prigroup) < current)
+        current = group_priority((int32_t)basepri, prigroup);
+    if ((masks[0] & 1) && current > 0)
+        current = 0;
+    if ((masks[2] & 1) && current > -1)
+        current = -1;
+    if (group >= current)
+        return 3;
+    if (read_pc && read_regs(uc, c, &c->pc_id, &return_address, 1) != 0)
+        return 2;
+    return fr_enter(uc, c, number, return_address, handler, stkalign, frame_out);
 }
 
 /* Pop the frame `exc_return` names and resume where it says. Returns as fr_enter. */

@@ -346,19 +346,20 @@ class Cpu(FirmwareInspection):
             self.clock.set_stop_flags(BlockFlags.NONE)
             return None
         while True:
-            number = engine.preempting()
-            if number is None:
-                break
             try:
                 if self._deferred_return is not None:
+                    number = engine.preempting()
+                    if number is None:
+                        break
                     # Woken from sleep-on-exit: chain straight in on the thread's frame.
                     cost = engine.tail_chain(0, number, self._deferred_return)
                     self._deferred_return, handler_pc = None, None
                 else:
-                    # Asleep, PC is where the stop left it: no register read needed.
-                    at = self._sleep_pc if self.sleeping else None
-                    cost = engine.enter(number, self._pc.get() if at is None else at)
-                    handler_pc = engine.vector(number) & ~1
+                    # Asleep, PC is where the stop left it; else the engine reads it.
+                    taken = engine.take_preempting(self._sleep_pc if self.sleeping else None)
+                    if taken is None:
+                        break
+                    number, cost, handler_pc = taken
             except StackingError as error:
                 raise self._stacking_fault(error, self.pc) from None
             self.clock.add_cycles(cost)

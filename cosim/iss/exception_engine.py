@@ -36,9 +36,10 @@ from unicorn.arm_const import (
 from unicorn.unicorn_py3.unicorn import uclib
 
 from cosim.iss.board import Board
+from cosim.iss.fast_return import fast_paths_enabled
 from cosim.iss.faults import FaultInfo, FaultKind
 from cosim.iss.register_batch import CoreRegister, RegisterBatch
-from cosim.iss.system.exception_state import Exc, ExceptionState
+from cosim.iss.system.exception_state import THREAD_PRIORITY, Exc, ExceptionState
 from cosim.iss.system.scb import (
     CFSR_BFARVALID,
     CFSR_IBUSERR,
@@ -128,6 +129,7 @@ class NativeFrameConfig(ctypes.Structure):
         ("lr_id", ctypes.c_int),
         ("pc_id", ctypes.c_int),
         ("nzcv_id", ctypes.c_int),
+        ("mask_ids", ctypes.c_int * 3),
     )
 
 
@@ -137,13 +139,16 @@ def _native_frames_library() -> ctypes.CDLL | None:
         word, pointer = ctypes.c_uint32, ctypes.c_void_p
         library.fr_enter.argtypes = (pointer, pointer, word, word, word, word, pointer)
         library.fr_return.argtypes = (pointer, pointer, word, pointer)
-        for function in (library.fr_enter, library.fr_return):
+        signed = ctypes.c_int32
+        library.fr_take.argtypes = (pointer, pointer, signed, signed, word, word, word, word,
+                                    word, word, word, pointer)
+        for function in (library.fr_enter, library.fr_return, library.fr_take):
             function.restype = ctypes.c_int
         return library
     return None
 
 
-_FRAME_OK, _FRAME_OUTSIDE_SRAM = 0, 1
+_FRAME_OK, _FRAME_OUTSIDE_SRAM, _NOT_PREEMPTING = 0, 1, 3
 
 
 @dataclass(frozen=True)
@@ -174,6 +179,7 @@ class ExceptionEngine:
         self._frame = RegisterBatch(uc, _FRAME_REGS)
         self._fp_context = RegisterBatch(uc, [*_FP_REGS, UC_ARM_REG_FPSCR])
         self._xpsr = CoreRegister(uc, UC_ARM_REG_XPSR)
+        self._pc = CoreRegister(uc, UC_ARM_REG_PC)
         # Entry, tail-chain and return each write their registers in one call, in the
         # order the architecture needs (stack pointer and CONTROL before the branch);
         # NZCV last, written with its own value, rebuilds QEMU's hflags (DESIGN.md).
@@ -188,6 +194,10 @@ class ExceptionEngine:
         self._frame_buffer = ctypes.create_string_buffer(EXTENDED_FRAME_BYTES)
         self._handle = engine_handle(uc)
         self._native = _native_frames_library() if native else None
+        # The mask test and the entry in one call; COSIM_FASTIO=0 keeps the test in
+        # Python and calls fr_enter (the parity tests compare the two).
+        self._native_take = self._native is not None and fast_paths_enabled()
+        self._priority_mask = state.priority_mask  # (the board fixes the priority bits)
         if self._native is not None:
             self._native_config = self._frame_config()
             self._frame_out = ctypes.c_uint32()
@@ -227,6 +237,7 @@ class ExceptionEngine:
         config.frame_ids[:] = list(_FRAME_REGS)
         config.fp_ids[:] = [*_FP_REGS, UC_ARM_REG_FPSCR]
         config.sp_ids[:] = [UC_ARM_REG_MSP, UC_ARM_REG_PSP]
+        config.mask_ids[:] = [UC_ARM_REG_PRIMASK, UC_ARM_REG_BASEPRI, UC_ARM_REG_FAULTMASK]
         return config
 
     def _native_call(self, function: Any, *arguments: int) -> None:
@@ -252,6 +263,40 @@ class ExceptionEngine:
         if not self.state.pending:
             return None  # the common case: no register reads at all
         return self.state.preempting(*self.masks())
+
+    def take_preempting(self, return_address: int | None) -> tuple[int, int, int] | None:
+        """Enter the pending exception that preempts now, returning to ``return_address``
+        (None: the current PC): ``(number, cycles charged, handler address)``, or None
+        when none preempts.
+
+        Natively, reading the mask registers (and PC), the test and the stacking are one
+        call (``fr_take``, the same decision as :meth:`ExceptionState.preempting`)."""
+        state, native = self.state, self._native
+        if not state.pending:
+            return None  # (after an entry, the loop asks again)
+        if not self._native_take or native is None:
+            number = self.preempting()
+            if number is None:
+                return None
+            at = self._pc.get() if return_address is None else return_address
+            return number, self.enter(number, at), self.vector(number) & ~1
+        number = state.highest_pending()
+        if number is None:
+            return None
+        # The execution priority without the masks: no active exception is the usual case.
+        active = state.execution_priority(0, 0, 0) if state.active else THREAD_PRIORITY
+        handler = self.vector(number)
+        handle, config, frame_out = self._native_pointers
+        status = native.fr_take(
+            handle, config, state.group_priority(state.priority(number)), active,
+            self._priority_mask, state.prigroup, number, return_address is None,
+            return_address or 0, handler, (self.scb.ccr >> 9) & 1, frame_out)
+        if status == _NOT_PREEMPTING:
+            return None
+        if status != _FRAME_OK:
+            self._native_failed(status)
+        state.activate(number)
+        return number, self.costs.entry_cycles, handler & ~1
 
     def pending_but_masked(self) -> bool:
         """An enabled exception is pending but the execution priority holds it off."""

@@ -137,10 +137,16 @@ class FastReturn:
         return int(self.state.served)
 
 
+def fast_paths_enabled() -> bool:
+    """False when ``COSIM_FASTIO`` is 0 (off, no, false): every native fast path off."""
+    return os.environ.get(FASTIO_ENV_VAR, "1").strip().lower() not in ("0", "off", "no",
+                                                                         "false")
+
+
 def fast_return_for(cpu: Any) -> FastReturn | None:
     """The native return hook for ``cpu``: with the native clock and exception frames,
     the library built and ``COSIM_FASTIO`` not 0; else None (every return in Python)."""
-    if os.environ.get(FASTIO_ENV_VAR, "1").strip().lower() in ("0", "off", "no", "false"):
+    if not fast_paths_enabled():
         return None
     frames = cpu.engine.native_frames()
     if frames is None or cpu.clock.kind != "native":
