@@ -341,11 +341,9 @@ class Cpu(FirmwareInspection):
         """Take what preempts; returns PC when the last thing done was an entry (the
         handler's address, known without reading it back)."""
         engine, handler_pc = self.engine, None
-        if not engine.state.pending:
-            # Nothing to take, nothing to wake for, nothing held off: the common turn.
-            self.clock.set_stop_flags(BlockFlags.NONE)
-            return None
-        while True:
+        # Nothing pending (the common turn, and after an entry, usually): nothing to take,
+        # nothing to wake for, nothing held off.
+        while engine.state.pending:
             try:
                 if self._deferred_return is not None:
                     number = engine.preempting()
@@ -369,6 +367,9 @@ class Cpu(FirmwareInspection):
             self.mmio.cancel_replay()
             self._resume_block = None
             self._until, self._until_block = self._no_until, None
+        if not engine.state.pending:
+            self.clock.set_stop_flags(BlockFlags.NONE)
+            return handler_pc
         if self.sleeping and self._deferred_return is None:
             _primask, basepri, faultmask = engine.masks()
             # WFI wakes for an interrupt that would be taken if PRIMASK were clear.
@@ -443,7 +444,7 @@ class Cpu(FirmwareInspection):
             self._exception_return(pc | 1)
             return None
         last_block = clock.current_block()
-        self._resume_block = clock.settle(pc, False)
+        self._resume_block = clock.settle(pc, False, last_block)
         if pause is Pause.MMIO:
             self._start_replay(pc)
             if self._until == self._no_until:

@@ -54,6 +54,7 @@ from cosim.iss.unicorn_calls import (
     MEM_READ,
     MEM_WRITE,
     address_of,
+    bare_function,
     engine_handle,
     native_helper,
 )
@@ -204,6 +205,12 @@ class ExceptionEngine:
             # Converted once: every entry and return passes the same three pointers.
             self._native_pointers = (self._handle, ctypes.addressof(self._native_config),
                                      ctypes.addressof(self._frame_out))
+            # fr_take without argtypes: ctypes then converts each int in C, where argtypes
+            # call a converter per argument (twelve of them on every wake). The pointers
+            # go as ctypes objects; every other argument is a 32-bit value.
+            self._take = bare_function(self._native.fr_take)
+            self._take_pointers = (self._handle, ctypes.c_void_p(self._native_pointers[1]),
+                                   ctypes.c_void_p(self._native_pointers[2]))
         self._vectors: dict[tuple[int, int], int] = {}
 
     @property
@@ -286,8 +293,8 @@ class ExceptionEngine:
         # The execution priority without the masks: no active exception is the usual case.
         active = state.execution_priority(0, 0, 0) if state.active else THREAD_PRIORITY
         handler = self.vector(number)
-        handle, config, frame_out = self._native_pointers
-        status = native.fr_take(
+        handle, config, frame_out = self._take_pointers
+        status = self._take(
             handle, config, state.group_priority(state.priority(number)), active,
             self._priority_mask, state.prigroup, number, return_address is None,
             return_address or 0, handler, (self.scb.ccr >> 9) & 1, frame_out)

@@ -58,6 +58,16 @@ class CycleScheduler:
         heapq.heappush(self._heap, event)
         return event
 
+    def reschedule(self, event: ScheduledEvent, cycle: int) -> ScheduledEvent:
+        """Schedule a fired ``event`` again at ``cycle`` (its action, name and priority),
+        as :meth:`schedule` would a new one: a periodic source saves building a handle."""
+        counter = self.sequence_counter
+        event.sequence = counter.value
+        counter.value = event.sequence + 1
+        event.cycle = cycle
+        heapq.heappush(self._heap, event)
+        return event
+
     def schedule_drawn(self, cycle: int, sequence: int, action: Callable[[int], None],
                        name: str = "") -> ScheduledEvent:
         """Schedule, at priority 0, an event whose ``sequence`` was drawn earlier (by

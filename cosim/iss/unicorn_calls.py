@@ -36,6 +36,15 @@ def bare(function: Any) -> Any:
     return _RETURNS_STATUS(address_of(function))
 
 
+def bare_function(function: Any) -> Any:
+    """A ctypes library function (``status f(...)``) callable without argument
+    conversion, under the rules of :func:`bare`; ints up to 2**32 - 1 pass as 32 bits."""
+    address = ctypes.cast(function, ctypes.c_void_p).value
+    if address is None:
+        raise RuntimeError(f"native function {function!r} has no address")
+    return _RETURNS_STATUS(address)
+
+
 def unicorn_patch_level() -> int:
     """Which of cosim's changes to Unicorn the loaded library carries (0: the stock wheel).
 

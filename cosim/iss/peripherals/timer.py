@@ -175,9 +175,12 @@ class BasicTimer(RegisterDevice):
             self._irq.pend()
         self._anchor_cycle = cycle
         self._anchor_count = 0
-        self._overflow = self._scheduler.schedule(
-            cycle + (values[ARR] + 1) * (values[PSC] + 1), self._on_overflow,
-            name=self._update_name)
+        fired, next_cycle = self._overflow, cycle + (values[ARR] + 1) * (values[PSC] + 1)
+        if fired is not None and fired.cycle == cycle and not fired.cancelled:
+            self._overflow = self._scheduler.reschedule(fired, next_cycle)  # (just popped)
+        else:
+            self._overflow = self._scheduler.schedule(next_cycle, self._on_overflow,
+                                                      name=self._update_name)
         if values[DIER] & DIER_CC1IE:
             if values[CCR1] == 0:
                 self._on_match(cycle)     # the counter changes to 0 right here

@@ -428,15 +428,18 @@ class CycleClock:
             return None
         return self.costs.get(self.state.block_address, self.state.block_size)
 
-    def settle(self, pc: int, stopped_at_block_entry: bool) -> BlockCost | None:
+    def settle(self, pc: int, stopped_at_block_entry: bool,
+               charged: BlockCost | None = None) -> BlockCost | None:
         """Make the counters exact for a stop with the next instruction at ``pc``.
 
         The hook charges whole blocks on entry. When the CPU stopped inside the charged
         block, only the instructions before ``pc`` ran; a pending taken-branch penalty is
-        resolved against ``pc`` as the next fetch address.
+        resolved against ``pc`` as the next fetch address. ``charged``: the caller's
+        :meth:`current_block`, when it has asked already.
         """
         s = self.state
-        block = None if stopped_at_block_entry else self.current_block()
+        block = None if stopped_at_block_entry else (
+            charged if charged is not None else self.current_block())
         if block is not None and block.address <= pc < block.address + block.size_bytes:
             # Only the instructions before pc ran, so the block's final branch did not
             # either; the block is over as far as the counters go.
