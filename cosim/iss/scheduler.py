@@ -35,7 +35,10 @@ class CycleScheduler:
     """Callbacks due at absolute cycle counts."""
 
     def __init__(self) -> None:
-        self._heap: list[ScheduledEvent] = []
+        # (cycle, priority, sequence, event): tuples compare in C, where the handles'
+        # dataclass order would call Python for every comparison of a heap operation.
+        # Sequences are unique, so a comparison never reaches the event.
+        self._heap: list[tuple[int, int, int, ScheduledEvent]] = []
         # The order of events at one cycle; native code draws from it too (see below).
         self.sequence_counter = ctypes.c_uint64(0)
         # A native fast path (its state record) may have started something whose events
@@ -55,7 +58,7 @@ class CycleScheduler:
         sequence = counter.value
         counter.value = sequence + 1
         event = ScheduledEvent(cycle, priority, sequence, action, name)
-        heapq.heappush(self._heap, event)
+        heapq.heappush(self._heap, (cycle, priority, sequence, event))
         return event
 
     def reschedule(self, event: ScheduledEvent, cycle: int) -> ScheduledEvent:
@@ -65,7 +68,7 @@ class CycleScheduler:
         event.sequence = counter.value
         counter.value = event.sequence + 1
         event.cycle = cycle
-        heapq.heappush(self._heap, event)
+        heapq.heappush(self._heap, (cycle, event.priority, event.sequence, event))
         return event
 
     def schedule_drawn(self, cycle: int, sequence: int, action: Callable[[int], None],
@@ -73,7 +76,7 @@ class CycleScheduler:
         """Schedule, at priority 0, an event whose ``sequence`` was drawn earlier (by
         native code): it keeps its place among the events of its cycle."""
         event = ScheduledEvent(cycle, 0, sequence, action, name)
-        heapq.heappush(self._heap, event)
+        heapq.heappush(self._heap, (cycle, 0, sequence, event))
         return event
 
     def next_cycle(self, waking: bool = False) -> int | None:
@@ -84,9 +87,9 @@ class CycleScheduler:
         if native is not None and native.pending and self.prepare is not None:
             self.prepare()
         heap = self._heap
-        while heap and heap[0].cancelled:
+        while heap and heap[0][3].cancelled:
             heapq.heappop(heap)
-        upcoming = heap[0].cycle if heap else None
+        upcoming = heap[0][0] if heap else None
         if native is not None:
             due = native.due_cycle
             if due != _NO_DUE and (upcoming is None or (due < upcoming and not waking)):
@@ -101,18 +104,24 @@ class CycleScheduler:
         fired = 0
         heap = self._heap
         while True:
-            if native is not None and native.due_cycle <= now_cycles and (
-                    not heap or (native.due_cycle, 0, native.due_sequence)
-                    < (heap[0].cycle, heap[0].priority, heap[0].sequence)):
-                self.complete_native()  # its turn among the events of its cycle
-                fired += 1
-                continue
-            if not heap or heap[0].cycle > now_cycles:
+            if native is not None:
+                due = native.due_cycle
+                # (A 3-tuple against the head's 4: the sequences differ, so the event
+                # itself is never compared.)
+                if due <= now_cycles and (not heap or (due, 0, native.due_sequence) < heap[0]):
+                    self.complete_native()  # its turn among the events of its cycle
+                    fired += 1
+                    continue
+            if not heap or heap[0][0] > now_cycles:
                 return fired
-            event = heapq.heappop(heap)
+            event = heapq.heappop(heap)[3]
             if not event.cancelled:
                 event.action(event.cycle)
                 fired += 1
+
+    def live_events(self) -> int:
+        """How many scheduled events are not cancelled (the native one not counted)."""
+        return sum(not entry[3].cancelled for entry in self._heap)
 
     def clear(self) -> None:
         """Drop every event."""

@@ -5,6 +5,7 @@ the access, its side effects twice)."""
 
 from __future__ import annotations
 
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -38,6 +39,11 @@ def test_interrupts_from_a_thread_apply_every_access_once(
             time.sleep(0.0002)
 
     thread = threading.Thread(target=interrupt_repeatedly)
+    # The thread needs the GIL to ask, which the run gives up at its ctypes calls and at
+    # the switch interval: the fewer calls a step makes, the rarer the first. A short
+    # interval lets the thread in often however few there are.
+    interval_s = sys.getswitchinterval()
+    sys.setswitchinterval(5e-5)
     thread.start()
     stops = 0
     try:
@@ -46,6 +52,7 @@ def test_interrupts_from_a_thread_apply_every_access_once(
     finally:
         done.set()
         thread.join()
+        sys.setswitchinterval(interval_s)
     sim.cpu.clear_stop_request()
     assert stops >= 3
     assert sim.cpu.cycles == reference.cpu.cycles

@@ -49,7 +49,7 @@ def _run_to(scheduler: CycleScheduler, limit: int) -> None:
 
 
 def _live_events(scheduler: CycleScheduler) -> int:
-    return sum(not event.cancelled for event in scheduler._heap)
+    return scheduler.live_events()
 
 
 def _configure(pwm: Pwm, *, psc: int, arr: int, ccr: int, at: int, centre: bool = False,

@@ -54,3 +54,28 @@ def test_simultaneous_events_fire_by_priority_then_schedule_order() -> None:
     assert scheduler.next_cycle() == 10
     scheduler.fire_due(10)
     assert fired == ["a1", "a2", "b"]
+
+
+def test_a_rescheduled_event_takes_its_place_as_a_new_one_would() -> None:
+    # A periodic source reschedules its own fired handle (the timer's overflow): it draws
+    # a new sequence, so it fires after what was scheduled earlier for the same cycle.
+    scheduler = CycleScheduler()
+    fired: list[tuple[str, int]] = []
+
+    def periodic(cycle: int) -> None:
+        fired.append(("tick", cycle))
+        if cycle < 30:
+            scheduler.reschedule(handle, cycle + 10)
+
+    handle = scheduler.schedule(10, periodic)
+    scheduler.schedule(20, lambda c: fired.append(("early", c)))
+    scheduler.schedule(20, lambda c: fired.append(("late", c)), priority=1)
+    scheduler.schedule(30, lambda c: fired.append(("before", c)))
+    while (cycle := scheduler.next_cycle()) is not None:
+        scheduler.fire_due(cycle)
+        if cycle == 20:
+            scheduler.schedule(30, lambda c: fired.append(("after", c)))
+    assert fired == [("tick", 10), ("early", 20), ("tick", 20), ("late", 20),
+                     ("before", 30), ("tick", 30), ("after", 30)]
+    assert scheduler.live_events() == 0
+    handle.cancel()  # the handle still cancels whichever turn it stands for
