@@ -18,6 +18,7 @@ device folds its own before any Python access. Times are integer cycles througho
 from __future__ import annotations
 
 import ctypes
+import functools
 from typing import Any
 
 from unicorn.unicorn_py3.unicorn import uclib
@@ -147,7 +148,9 @@ class FastIo:
         scheduler.prepare = self.flush
         complete = library.fio_complete_due
         pointer = ctypes.addressof(state)
-        scheduler.complete_native = lambda: complete(pointer)
+        # A partial, not a lambda: one Python frame fewer on every step that ends a
+        # conversion in C.
+        scheduler.complete_native = functools.partial(complete, pointer)
 
     def __del__(self) -> None:
         # The devices may outlive this: fold their logs in first; the frees leave empty

@@ -168,8 +168,9 @@ class BasicTimer(RegisterDevice):
         # timer is enabled, or this event would have been cancelled).
         self.updates.append(cycle)
         native, values = self.native, self.bank.values
-        if native is not None and native.pending_clear:
-            self.flush_native()
+        if native is not None and native.pending_clear:  # flush_native, inline
+            values[SR] &= ~native.pending_clear
+            native.pending_clear = 0
         values[SR] |= SR_UIF
         if values[DIER] & DIER_UIE and self._irq is not None:
             self._irq.pend()
