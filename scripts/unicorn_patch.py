@@ -19,12 +19,12 @@ translated code does neither. The changes:
    cost itself and calls cosim's C hook only when a deadline falls in the block or
    something asks for attention. The block's cost, instruction count and taken-branch
    penalty are constants in its translated code, asked of cosim once the block is
-   translated (cosim drops a translation whose cost changes); while profiling, a block
-   reads its cost from cosim's table through a cell of its own and counts itself. The
-   generators are in scripts/unicorn_inline_clock.c. The stock way, a block hook called
-   from every block, costs about as much as the block itself on short blocks. The state
-   and entry layouts arrive as byte offsets (``struct uc_cosim_clock``), filled in by
-   ``cc_inline_attach`` in cosim/iss/timing/_cycleclock.c.
+   translated (cosim drops a translation whose cost changes); while profiling, each
+   translation also counts itself in a record of its own. The generator is in
+   scripts/unicorn_inline_clock.c. The stock way, a block hook called from every block,
+   costs about as much as the block itself on short blocks. The state and record layouts
+   arrive as byte offsets (``struct uc_cosim_clock``), filled in by ``cc_inline_attach``
+   in cosim/iss/timing/_cycleclock.c.
 
 Only the Arm target is built. Every change asserts that the text it replaces is there
 exactly once, so a new Unicorn release fails loudly here rather than half-patched.
@@ -37,7 +37,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-PATCH_LEVEL = 7
+PATCH_LEVEL = 8
 
 _SLOW_PATH_EXIT = '''
 /* cosim: an exit requested during a slow-path access (an MMIO callback's emu_stop, an
@@ -172,25 +172,23 @@ def _export_patch_level(uc_c: Path) -> None:
 
 _CLOCK_STRUCT = """\
 /* cosim: an inline cycle clock (scripts/unicorn_patch.py). Offsets are in bytes, into
-   the clock's state and into one block-cost entry; see cosim's _cycleclock.c. */
+   the clock's state and into one profile record; see cosim's _cycleclock.c. */
 struct uc_cosim_clock {
     void *state;
-    void *(*new_cell)(void *state);
-    void (*slow)(void *uc, uint64_t address, uint32_t size, void *cell);
-    uint32_t cycles, instructions, deadline, attention, stop_requested;
+    /* A block's cost, asked once it is translated (out: cycles, instructions,
+       taken-branch penalty; nonzero: unknown). */
+    int (*block_cost)(void *state, uint64_t address, uint32_t size, uint32_t *out);
+    /* The slow call, told the cycles the block charged before it. */
+    void (*slow)(void *uc, uint64_t address, uint32_t size, void *state,
+                 uint32_t charged_cycles);
+    /* Profiling: a translated block's own record (never NULL). */
+    void *(*new_record)(void *state, uint64_t address, uint32_t size);
     /* stop_requested follows attention, block_size block_address, pending_penalty
        fallthrough. */
+    uint32_t cycles, instructions, deadline, attention, stop_requested;
     uint32_t block_address, fallthrough, pending_penalty;
-    uint32_t entry_instructions, entry_cycles, entry_taken_penalty, entry_flags;
-    uint32_t no_entry_flag; /* set in the entry a cell points to until the slow call */
     uint32_t profiling; /* nonzero: also count executions and taken-branch penalties */
-    uint32_t profile_delta, pending_profile, profile_executions, profile_taken;
-    /* The baked clock (not profiling): a block's cost, asked once it is translated
-       (out: cycles, instructions, taken-branch penalty; nonzero: unknown), and the slow
-       call, told the cycles the block charged before it. */
-    int (*block_cost)(void *state, uint64_t address, uint32_t size, uint32_t *out);
-    void (*slow_baked)(void *uc, uint64_t address, uint32_t size, void *state,
-                       uint32_t charged_cycles);
+    uint32_t pending_profile, profile_executions, profile_taken;
 };
 
 """
@@ -211,7 +209,7 @@ uc_err uc_cosim_set_clock(uc_engine *uc, const struct uc_cosim_clock *clock)
             return UC_ERR_NOMEM;
         }
         *copy = *clock;
-        uc->cosim_register_helpers(uc, (void *)copy->slow, (void *)copy->slow_baked);
+        uc->cosim_register_helper(uc, (void *)copy->slow);
         uc->cosim_clock = copy;
     }
     uc->tb_flush(uc);
@@ -222,33 +220,22 @@ uc_err uc_cosim_set_clock(uc_engine *uc, const struct uc_cosim_clock *clock)
 """
 
 _REGISTER_HELPER = """\
-/* cosim: make the inline clock's slow calls known to TCG, as the inline hooks are. */
-static void uc_cosim_register_helper(uc_engine *uc, void *func, const char *name,
-                                     unsigned sizemask)
+/* cosim: make the inline clock's slow call known to TCG, as the inline hooks are. */
+void uc_cosim_register_helper(uc_engine *uc, void *func)
 {
     TCGHelperInfo *info = g_malloc(sizeof(TCGHelperInfo));
     info->func = func;
-    info->name = g_strdup(name);
+    info->name = g_strdup("cosim_clock_slow");
     info->flags = 0;
-    info->sizemask = sizemask;
+    info->sizemask = dh_sizemask(void, 0) | dh_sizemask(ptr, 1) | dh_sizemask(i64, 2)
+                     | dh_sizemask(i32, 3) | dh_sizemask(ptr, 4) | dh_sizemask(i32, 5);
     g_hash_table_insert(uc->tcg_ctx->helper_table, func, info);
     g_hash_table_insert(uc->tcg_ctx->custom_helper_infos, func, info);
 }
 
-void uc_cosim_register_helpers(uc_engine *uc, void *slow, void *slow_baked)
-{
-    uc_cosim_register_helper(uc, slow, "cosim_clock_slow",
-                             dh_sizemask(void, 0) | dh_sizemask(ptr, 1) | dh_sizemask(i64, 2)
-                             | dh_sizemask(i32, 3) | dh_sizemask(ptr, 4));
-    uc_cosim_register_helper(uc, slow_baked, "cosim_clock_slow_baked",
-                             dh_sizemask(void, 0) | dh_sizemask(ptr, 1) | dh_sizemask(i64, 2)
-                             | dh_sizemask(i32, 3) | dh_sizemask(ptr, 4)
-                             | dh_sizemask(i32, 5));
-}
-
 """
 
-# The generators, a C fragment of their own (read, not imported).
+# The generator, a C fragment of its own (read, not imported).
 _GEN_CLOCK = (Path(__file__).resolve().parent / "unicorn_inline_clock.c").read_text()
 
 
@@ -259,8 +246,7 @@ def _inline_clock(source: Path) -> None:
     _replace_once(source / "include/uc_priv.h", "    bool skip_sync_pc_on_exit;\n};\n",
                   "    bool skip_sync_pc_on_exit;\n"
                   "    struct uc_cosim_clock *cosim_clock; /* cosim: NULL unless attached */\n"
-                  "    void (*cosim_register_helpers)(struct uc_struct *uc, void *slow,\n"
-                  "                                   void *slow_baked);\n};\n")
+                  "    void (*cosim_register_helper)(struct uc_struct *uc, void *func);\n};\n")
     _replace_once(source / "uc.c", "UNICORN_EXPORT\nuc_err uc_close(",
                   _CLOCK_API + "UNICORN_EXPORT\nuc_err uc_close(")
     _replace_once(source / "uc.c", "uc_err uc_close(uc_engine *uc)\n{\n    int i;\n"
@@ -272,11 +258,11 @@ def _inline_clock(source: Path) -> None:
     _replace_once(source / "qemu/include/tcg/tcg.h",
                   "void uc_del_inline_hook(uc_engine *uc, struct hook *hk);\n",
                   "void uc_del_inline_hook(uc_engine *uc, struct hook *hk);\n"
-                  "void uc_cosim_register_helpers(uc_engine *uc, void *slow, void *slow_baked);\n")
+                  "void uc_cosim_register_helper(uc_engine *uc, void *func);\n")
     _replace_once(source / "qemu/accel/tcg/translate-all.c",
                   "    uc->add_inline_hook = uc_add_inline_hook;\n",
                   "    uc->add_inline_hook = uc_add_inline_hook;\n"
-                  "    uc->cosim_register_helpers = uc_cosim_register_helpers;\n")
+                  "    uc->cosim_register_helper = uc_cosim_register_helper;\n")
     translator = source / "qemu/accel/tcg/translator.c"
     _replace_once(translator, "void translator_loop(", _GEN_CLOCK + "void translator_loop(")
     _replace_once(translator, "    bool block_hook = false;\n",

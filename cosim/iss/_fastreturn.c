@@ -2,8 +2,9 @@
  * Exception return inside Unicorn's interrupt hook, in C (cosim/iss/fast_return.py).
  *
  * The common return of a handler (nothing pending, so no tail-chain; no sleep-on-exit,
- * no debugger, no profiling, no exact stop planned) is what Cpu._return_in_hook does:
- * resolve the branch's taken penalty against the return address, pop the frame with
+ * no debugger, no exact stop planned) is what Cpu._return_in_hook does: resolve the
+ * branch's taken penalty against the return address (while profiling, into the profile
+ * record of the block that ended with the branch), pop the frame with
  * _frames.c's fr_return, charge the return's cycles. The exception leaving the active
  * list waits in ``returned`` until Python applies it (before any Python code that could
  * look, and after the run), with the cycle count an exception observer would have read
@@ -22,6 +23,12 @@ typedef void (*python_hook_fn)(void *uc, uint32_t number, void *user);
 #define INTNO_SVC 2u
 #define INTNO_BKPT 7u
 #define INTNO_EXCEPTION_EXIT 8u
+
+/* The cycle clock's block_profile (_cycleclock.c). */
+typedef struct {
+    uint64_t executions;
+    uint64_t taken_penalty_cycles;
+} profile_counts;
 
 /* Mirrored field for field by FastReturnState in fast_return.py. */
 typedef struct {
@@ -45,6 +52,9 @@ typedef struct {
     uint64_t served;
     /* the cycle count an exception observer would have seen at each return */
     uint64_t returned_cycles[FAST_MAX_RETURNED];
+    profile_counts **pending_profile; /* the clock's: whose record a penalty goes to */
+    uint32_t profiling;               /* Python: the clock counts blocks */
+    uint32_t reserved2;
 } fast_return;
 
 uint64_t fast_return_sizeof(void) { return sizeof(fast_return); }
@@ -73,8 +83,11 @@ static int try_return(void *uc, uint32_t number, fast_return *f)
     /* CycleClock.settle at the return address, which lies in no block: the branch that
      * ended the block charged last was taken unless it falls through to there. */
     if (*f->pending_penalty) {
-        if ((target & ~1u) != *f->fallthrough_address)
+        if ((target & ~1u) != *f->fallthrough_address) {
             *f->clock_cycles += *f->pending_penalty;
+            if (f->profiling)
+                (*f->pending_profile)->taken_penalty_cycles += *f->pending_penalty;
+        }
         *f->pending_penalty = 0;
     }
     f->returned_cycles[f->returned_count] = *f->clock_cycles;

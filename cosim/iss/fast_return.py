@@ -3,9 +3,10 @@
 A handler's return costs a Python hook call per interrupt: the return itself (pop the
 frame, charge the cycles, settle the branch's penalty) is already native (_frames.c),
 but the hook, the checks and the bookkeeping around it are Python. When nothing is
-pending (no tail-chain), no debugger is attached, sleep-on-exit and block profiling are
-off and the run has no exact stop planned, the C hook does the
-return as :meth:`Cpu._return_in_hook` would and returns to Unicorn. The exception it
+pending (no tail-chain), no debugger is attached, sleep-on-exit is off and the run has no
+exact stop planned, the C hook does the return as :meth:`Cpu._return_in_hook` would (a
+taken-branch penalty it settles goes to the clock's profile while profiling) and returns
+to Unicorn. The exception it
 took off the active list waits in the record until :meth:`FastReturn.flush` applies it,
 which every Python callback and the end of each run do first. Anything else calls the
 Python hook, unchanged. ``COSIM_CLOCK=python`` keeps every return in Python.
@@ -47,6 +48,8 @@ class FastReturnState(ctypes.Structure):
         ("frame_out", ctypes.c_uint32), ("reserved", ctypes.c_uint32),
         ("served", ctypes.c_uint64),
         ("returned_cycles", ctypes.c_uint64 * MAX_RETURNED),
+        ("pending_profile", ctypes.c_void_p),
+        ("profiling", ctypes.c_uint32), ("reserved2", ctypes.c_uint32),
     )
 
 
@@ -80,6 +83,7 @@ class FastReturn:
         state.pending_penalty = base + ClockState.pending_penalty.offset
         state.fallthrough_address = base + ClockState.fallthrough_address.offset
         state.stop_flags = base + ClockState.stop_flags.offset
+        state.pending_profile = base + ClockState.pending_profile.offset
         state.pc_id, state.xpsr_id = arm.UC_ARM_REG_PC, arm.UC_ARM_REG_XPSR
         state.return_cycles = engine.costs.return_cycles
         valid = sorted(engine.valid_returns())
@@ -101,8 +105,8 @@ class FastReturn:
         """Before a run: whether it may return natively, and what Python knows now."""
         cpu, exceptions, state = self._cpu, self._exceptions, self.state
         # (bools into the record's ints: ctypes stores True as 1)
-        state.enabled = not exact and cpu.debug is None and not self._clock.profiling \
-            and not self._control.sleep_on_exit
+        state.enabled = not exact and cpu.debug is None and not self._control.sleep_on_exit
+        state.profiling = self._clock.profiling
         state.nothing_pending = not exceptions.pending
         state.active_count = len(exceptions.active)
 

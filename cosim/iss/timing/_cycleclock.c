@@ -15,19 +15,16 @@
  * cycles charged for its final conditional branch. The counts move with their entries
  * when the table grows, so the hot path only indexes the slot it already computed.
  * Counting has a hook of its own (cc_block_hook_profiled); the caller installs it in
- * place of cc_block_hook while profiling, so a run without profiling pays nothing. The
- * inline clock counts in translated code instead (attached with profiling on): a
- * block's record lies profile_delta bytes from its entry, and pending_profile names the
- * record owed the next taken-branch penalty.
+ * place of cc_block_hook while profiling, so a run without profiling pays nothing.
+ * pending_profile names the record owed the next taken-branch penalty.
  *
  * Inline mode (cc_inline_attach, on a Unicorn rebuilt by scripts/unicorn_patch.py): the
- * translated code runs cc_block_hook's fast path itself. Not profiling, the block's cost
- * is a constant in its code (asked through block_cost when it is translated; the caller
- * drops the translation when cc_store changes a cost, and all of them on cc_flush), and
- * it calls block_hook_baked for everything else. Profiling, it reads the block's entry
- * through a cell that the block owns, and calls cc_block_hook_cell for everything else,
- * which runs the slow path and points the cell at the block's entry. Whenever entries
- * move or go (the table grows, cc_flush), every cell goes back to no_entry.
+ * translated code runs cc_block_hook's fast path itself, with the block's cost as a
+ * constant in its code (asked through block_cost when it is translated; the caller drops
+ * the translation when cc_store changes a cost, and all of them on cc_flush), and calls
+ * inline_slow for everything else. Attached with profiling on, each translation counts
+ * its executions in a block_record of its own (new_record; records never move), and
+ * cc_profile_fold adds the records into the profile array before anyone reads it.
  */
 #include <stdint.h>
 #include <stdlib.h>
@@ -92,37 +89,31 @@ typedef struct {
     /* The profile record of the block charged last, owner of pending_penalty (while
        profiling; else or when none, a record nobody reads). */
     block_profile *pending_profile;
-    void *cells;            /* the cells' chunks (inline mode) */
-    intptr_t profile_delta; /* bytes from a table entry to its profile record */
+    void *records;         /* the profile records' chunks (inline mode, profiling) */
+    intptr_t records_lost; /* translations that got no record of their own (no memory) */
 } clock_state;
 
-/* A translated block's pointer to its entry (inline mode). */
+/* A translated block's own counts (inline mode, profiling); it starts with a
+   block_profile, so pending_profile may point at either. */
 typedef struct {
-    block_entry *entry; /* first: translated code loads it */
-    clock_state *state;
-    uint32_t shared;    /* the state's fallback cell, shared when memory ran out */
-} clock_cell;
+    block_profile counts;
+    uint32_t address;
+    uint32_t size;
+} block_record;
 
-#define CELLS_PER_CHUNK 1024u
-typedef struct cell_chunk {
-    struct cell_chunk *next;
+#define RECORDS_PER_CHUNK 1024u
+typedef struct record_chunk {
+    struct record_chunk *next;
     uint32_t used;
-    clock_cell cells[CELLS_PER_CHUNK];
-} cell_chunk;
+    block_record records[RECORDS_PER_CHUNK];
+} record_chunk;
 
 static block_profile no_profile;
 
-/* Keep profile_delta and pending_profile valid after the table or the profile moved;
-   pending is the slot owning the pending penalty, or -1. */
-static void link_profile(clock_state *s, int64_t pending)
+/* The profile slot owning the pending penalty, or -1 for none: nobody's record. */
+static void point_pending_at(clock_state *s, int64_t slot)
 {
-    if (s->profile && s->table) {
-        s->profile_delta = (char *)s->profile - (char *)s->table;
-        s->pending_profile = pending >= 0 ? &s->profile[pending] : &no_profile;
-    } else {
-        s->profile_delta = 0;
-        s->pending_profile = &no_profile;
-    }
+    s->pending_profile = s->profile && slot >= 0 ? &s->profile[slot] : &no_profile;
 }
 
 static int64_t pending_slot(const clock_state *s)
@@ -133,17 +124,7 @@ static int64_t pending_slot(const clock_state *s)
     return s->pending_profile - s->profile;
 }
 
-/* A cell pointing here sends its block down the slow path (the flag, which no cost
-   carries), which points it at the block's entry. */
-#define FLAG_NO_ENTRY 0x8000u
-static block_entry no_entry = {0xFFFFFFFFu, 0, 0, 0, FLAG_NO_ENTRY, 0};
-
-static void reset_cells(clock_state *s)
-{
-    for (cell_chunk *chunk = s->cells; chunk; chunk = chunk->next)
-        for (uint32_t i = 0; i < chunk->used; i++)
-            chunk->cells[i].entry = &no_entry;
-}
+#define FLAG_LIMIT 0x8000u /* flags fit 15 bits */
 
 static inline uint32_t slot_of(uint32_t address, uint32_t size, uint32_t mask)
 {
@@ -181,15 +162,15 @@ __attribute__((noinline)) static int table_grow(clock_state *s)
                 moved_pending = j;
         }
     }
-    reset_cells(s); /* they point into the old array */
     free(s->table);
     s->table = table;
     s->table_mask = capacity - 1;
     if (profile) {
         free(s->profile);
         s->profile = profile;
+        if (pending >= 0) /* else it is a record, which stays */
+            point_pending_at(s, moved_pending);
     }
-    link_profile(s, moved_pending);
     return 0;
 }
 
@@ -222,7 +203,7 @@ __attribute__((noinline)) static block_entry *lookup_slow(clock_state *s, uint32
     uint32_t out[4];
     if (size == 0 || size > 0xFFFF || s->miss(address, size, out) != 0)
         return NULL;
-    if (out[1] > 0xFFFF || out[2] > 0xFFFF || out[3] >= FLAG_NO_ENTRY)
+    if (out[1] > 0xFFFF || out[2] > 0xFFFF || out[3] >= FLAG_LIMIT)
         return NULL;
     block_entry *e = &s->table[j];
     e->address = address;
@@ -368,7 +349,7 @@ int cc_store(clock_state *s, uint32_t address, uint32_t size, uint32_t cycles,
              uint32_t instructions, uint32_t taken_penalty, uint32_t flags)
 {
     if (size == 0 || size > 0xFFFF || instructions > 0xFFFF || taken_penalty > 0xFFFF
-        || flags >= FLAG_NO_ENTRY)
+        || flags >= FLAG_LIMIT)
         return -1;
     if (!s->table || (s->table_used + 1) * 2 > s->table_mask + 1) {
         if (table_grow(s) != 0)
@@ -392,17 +373,25 @@ int cc_store(clock_state *s, uint32_t address, uint32_t size, uint32_t cycles,
     return changed;
 }
 
+/* The profile records' chunks, each record given to one translation. */
+static void zero_records(clock_state *s)
+{
+    for (record_chunk *chunk = s->records; chunk; chunk = chunk->next)
+        for (uint32_t i = 0; i < chunk->used; i++)
+            chunk->records[i].counts = (block_profile){0, 0};
+}
+
 /* Forget every cached block cost (the code in memory changed); the counts go with them,
    so the caller reads them first. */
 void cc_flush(clock_state *s)
 {
-    reset_cells(s);
     if (s->table)
         memset(s->table, 0, (size_t)(s->table_mask + 1) * sizeof(block_entry));
     if (s->profile)
         memset(s->profile, 0, (size_t)(s->table_mask + 1) * sizeof(block_profile));
+    zero_records(s);
     s->table_used = 0;
-    link_profile(s, -1);
+    point_pending_at(s, -1);
 }
 
 /* The slot holding (address, size), or -1. */
@@ -422,7 +411,9 @@ int cc_profile_enable(clock_state *s)
     s->profile = calloc(s->table_mask + 1, sizeof(block_profile));
     if (!s->profile)
         return -1;
-    link_profile(s, s->block_size ? cc_slot(s, s->block_address, s->block_size) : -1);
+    zero_records(s);
+    s->records_lost = 0;
+    point_pending_at(s, s->block_size ? cc_slot(s, s->block_address, s->block_size) : -1);
     return 0;
 }
 
@@ -431,22 +422,48 @@ void cc_profile_clear(clock_state *s)
 {
     if (s->profile)
         memset(s->profile, 0, (size_t)(s->table_mask + 1) * sizeof(block_profile));
+    zero_records(s);
+}
+
+/* Add what the translations counted in their records into the profile array, and zero
+   the records. Returns 0, or -1 when a record's block has no entry (its counts stay). */
+int cc_profile_fold(clock_state *s)
+{
+    int status = 0;
+    if (!s->profile)
+        return 0;
+    for (record_chunk *chunk = s->records; chunk; chunk = chunk->next)
+        for (uint32_t i = 0; i < chunk->used; i++) {
+            block_record *r = &chunk->records[i];
+            if (!r->counts.executions && !r->counts.taken_penalty_cycles)
+                continue;
+            block_entry *e = find_entry(s, r->address, r->size);
+            if (!e) {
+                status = -1;
+                continue;
+            }
+            block_profile *into = &s->profile[e - s->table];
+            into->executions += r->counts.executions;
+            into->taken_penalty_cycles += r->counts.taken_penalty_cycles;
+            r->counts = (block_profile){0, 0};
+        }
+    return status;
 }
 
 void cc_profile_disable(clock_state *s)
 {
     free(s->profile);
     s->profile = NULL;
-    link_profile(s, -1);
+    point_pending_at(s, -1);
 }
 
 void cc_release(clock_state *s)
 {
     cc_profile_disable(s);
-    while (s->cells) {
-        cell_chunk *c = s->cells;
-        s->cells = c->next;
-        free(c);
+    while (s->records) {
+        record_chunk *chunk = s->records;
+        s->records = chunk->next;
+        free(chunk);
     }
     free(s->table);
     s->table = NULL;
@@ -457,70 +474,24 @@ void cc_release(clock_state *s)
 /* --- inline mode ---------------------------------------------------------------------- */
 
 /* Layout description for Unicorn's inline clock (struct uc_cosim_clock in
-   scripts/unicorn_patch.py): offsets in bytes. */
+   scripts/unicorn_patch.py): functions, then offsets in bytes. */
 typedef struct {
     void *state;
-    void *(*new_cell)(void *state);
-    void (*slow)(void *uc, uint64_t address, uint32_t size, void *cell);
+    int (*block_cost)(void *state, uint64_t address, uint32_t size, uint32_t *out);
+    void (*slow)(void *uc, uint64_t address, uint32_t size, void *state,
+                 uint32_t charged_cycles);
+    void *(*new_record)(void *state, uint64_t address, uint32_t size);
     uint32_t cycles, instructions, deadline, attention, stop_requested;
     uint32_t block_address, fallthrough, pending_penalty; /* block_size follows address */
-    uint32_t entry_instructions, entry_cycles, entry_taken_penalty, entry_flags;
-    uint32_t no_entry_flag;
     uint32_t profiling; /* nonzero: count executions and taken penalties too */
-    uint32_t profile_delta, pending_profile, profile_executions, profile_taken;
-    int (*block_cost)(void *state, uint64_t address, uint32_t size, uint32_t *out);
-    void (*slow_baked)(void *uc, uint64_t address, uint32_t size, void *state,
-                       uint32_t charged_cycles);
+    uint32_t pending_profile, profile_executions, profile_taken;
 } inline_clock;
 
 typedef int (*set_clock_fn)(void *uc, const inline_clock *clock);
 
-static clock_cell *take_cell(cell_chunk *chunk, clock_state *s, uint32_t shared)
-{
-    clock_cell *c = &chunk->cells[chunk->used++];
-    c->entry = &no_entry;
-    c->state = s;
-    c->shared = shared;
-    return c;
-}
-
-/* A new cell for a block being translated; never NULL. Out of memory, such blocks share
-   the state's fallback cell (the first cell of its first chunk), which never points at
-   an entry, so they always take the slow path, which stays exact. */
-static void *new_cell(void *state)
-{
-    clock_state *s = (clock_state *)state;
-    cell_chunk *chunk = s->cells; /* cc_inline_attach made the first one */
-    if (chunk->used == CELLS_PER_CHUNK) {
-        cell_chunk *fresh = malloc(sizeof(cell_chunk));
-        if (!fresh) {
-            while (chunk->next)
-                chunk = chunk->next;
-            return &chunk->cells[0];
-        }
-        fresh->used = 0;
-        fresh->next = chunk;
-        s->cells = chunk = fresh;
-    }
-    return take_cell(chunk, s, 0);
-}
-
-
-/* Translated code's slow call: everything cc_block_hook's slow path does, then the cell
-   learns where its block's entry is now. */
-void cc_block_hook_cell(void *uc, uint64_t address, uint32_t size, void *cell)
-{
-    clock_cell *c = (clock_cell *)cell;
-    block_hook_slow(uc, (uint32_t)address, size, c->state);
-    if (!c->shared) {
-        block_entry *e = find_entry(c->state, (uint32_t)address, size);
-        c->entry = e ? e : &no_entry;
-    }
-}
-
-/* The baked clock's question at translation: the block's cycles, instructions and
-   taken-branch penalty (zero unless it ends in a conditional branch) into out[0..2];
-   0, or -1 when the cost model cannot cost it. */
+/* The question at translation: the block's cycles, instructions and taken-branch penalty
+   (zero unless it ends in a conditional branch) into out[0..2]; 0, or -1 when the cost
+   model cannot cost it. */
 static int block_cost(void *state, uint64_t address, uint32_t size, uint32_t *out)
 {
     block_entry *e = lookup((clock_state *)state, (uint32_t)address, size);
@@ -532,17 +503,46 @@ static int block_cost(void *state, uint64_t address, uint32_t size, uint32_t *ou
     return 0;
 }
 
-/* The baked clock's slow call. Translated code added its constant cost and the pending
-   penalty to the cycles before it branched here; take both back (the penalty follows
-   from the rest of the state, untouched), then run cc_block_hook's slow path. */
-static void block_hook_baked(void *uc, uint64_t address, uint32_t size, void *state,
-                             uint32_t charged_cycles)
+/* Translated code's slow call. It added its constant cost and the pending penalty to the
+   cycles before it branched here, and while profiling the penalty to its owner's record;
+   take them back (the penalty follows from the rest of the state, untouched), then run
+   cc_block_hook's slow path. */
+static void inline_slow(void *uc, uint64_t address, uint32_t size, void *state,
+                        uint32_t charged_cycles)
 {
     clock_state *s = (clock_state *)state;
     uint32_t pc = (uint32_t)address;
     uint64_t penalty = pc != s->fallthrough_address ? s->pending_penalty : 0;
     s->cycles -= penalty + charged_cycles;
+    if (s->profile) /* counting translations (attached only while profiling) counted it */
+        s->pending_profile->taken_penalty_cycles -= penalty;
     block_hook_slow(uc, pc, size, s);
+}
+
+/* A record for a block being translated while profiling; never NULL. Out of memory, such
+   blocks share the first chunk's first record, which belongs to no block: their counts
+   are lost, and records_lost says so (the profile reader refuses to report). */
+static void *new_record(void *state, uint64_t address, uint32_t size)
+{
+    clock_state *s = (clock_state *)state;
+    record_chunk *chunk = s->records; /* cc_inline_attach made the first one */
+    if (chunk->used == RECORDS_PER_CHUNK) {
+        record_chunk *fresh = malloc(sizeof(record_chunk));
+        if (!fresh) {
+            while (chunk->next)
+                chunk = chunk->next;
+            s->records_lost++;
+            return &chunk->records[0];
+        }
+        fresh->used = 0;
+        fresh->next = chunk;
+        s->records = chunk = fresh;
+    }
+    block_record *r = &chunk->records[chunk->used++];
+    r->counts = (block_profile){0, 0};
+    r->address = (uint32_t)address;
+    r->size = size;
+    return r;
 }
 
 /* Attach the inline clock through the rebuilt Unicorn's uc_cosim_set_clock; with
@@ -553,8 +553,9 @@ int cc_inline_attach(void *uc, clock_state *s, void *set_clock, int profiling)
         return -2;
     inline_clock desc = {
         .state = s,
-        .new_cell = new_cell,
-        .slow = cc_block_hook_cell,
+        .block_cost = block_cost,
+        .slow = inline_slow,
+        .new_record = new_record,
         .cycles = offsetof(clock_state, cycles),
         .instructions = offsetof(clock_state, instructions),
         .deadline = offsetof(clock_state, deadline_cycles),
@@ -563,18 +564,10 @@ int cc_inline_attach(void *uc, clock_state *s, void *set_clock, int profiling)
         .block_address = offsetof(clock_state, block_address),
         .fallthrough = offsetof(clock_state, fallthrough_address),
         .pending_penalty = offsetof(clock_state, pending_penalty),
-        .entry_instructions = offsetof(block_entry, instructions),
-        .entry_cycles = offsetof(block_entry, cycles),
-        .entry_taken_penalty = offsetof(block_entry, taken_penalty),
-        .entry_flags = offsetof(block_entry, flags),
-        .no_entry_flag = FLAG_NO_ENTRY,
         .profiling = profiling != 0,
-        .profile_delta = offsetof(clock_state, profile_delta),
         .pending_profile = offsetof(clock_state, pending_profile),
         .profile_executions = offsetof(block_profile, executions),
         .profile_taken = offsetof(block_profile, taken_penalty_cycles),
-        .block_cost = block_cost,
-        .slow_baked = block_hook_baked,
     };
     _Static_assert(offsetof(clock_state, stop_flags) == 64,
                    "the fields every block touches must fit one cache line");
@@ -586,15 +579,17 @@ int cc_inline_attach(void *uc, clock_state *s, void *set_clock, int profiling)
     _Static_assert(offsetof(clock_state, pending_penalty)
                    == offsetof(clock_state, fallthrough_address) + 4,
                    "pending_penalty must follow fallthrough_address");
-    /* The first chunk holds the fallback cell new_cell hands out when memory runs out. */
-    if (!s->cells) {
-        cell_chunk *chunk = malloc(sizeof(cell_chunk));
+    _Static_assert(offsetof(block_record, counts) == 0,
+                   "a record starts with its block_profile");
+    /* The first chunk holds the record new_record hands out when memory runs out. */
+    if (!s->records) {
+        record_chunk *chunk = malloc(sizeof(record_chunk));
         if (!chunk)
             return -1;
-        chunk->used = 0;
+        chunk->used = 1;
         chunk->next = NULL;
-        s->cells = chunk;
-        take_cell(chunk, s, 1);
+        chunk->records[0] = (block_record){{0, 0}, 0, 0};
+        s->records = chunk;
     }
     return ((set_clock_fn)set_clock)(uc, &desc);
 }

@@ -42,7 +42,7 @@ from cosim.iss.unicorn_calls import (
 
 CLOCK_ENV_VAR = "COSIM_CLOCK"
 INLINE_CLOCK_ENV_VAR = "COSIM_INLINE_CLOCK"
-_INLINE_CLOCK_PATCH_LEVEL = 5
+_INLINE_CLOCK_PATCH_LEVEL = 8
 _NO_DEADLINE = (1 << 64) - 1
 
 
@@ -81,8 +81,8 @@ class ClockState(ctypes.Structure):
         ("reserved1", ctypes.c_uint32),
         ("profile", ctypes.c_void_p),
         ("pending_profile", ctypes.c_void_p),
-        ("cells", ctypes.c_void_p),
-        ("profile_delta", ctypes.c_ssize_t),
+        ("records", ctypes.c_void_p),
+        ("records_lost", ctypes.c_ssize_t),
     )
 
 
@@ -526,6 +526,10 @@ class CycleClock:
         out = ExecutionCounts()
         if self._library is not None:
             s = self.state
+            if self.inline and (self._library.cc_profile_fold(ctypes.byref(s)) != 0
+                                or s.records_lost):
+                raise MemoryError("the inline clock ran out of memory for its profile "
+                                  "records: the counts are incomplete")
             if s.table and s.profile:
                 capacity = s.table_mask + 1
                 table = (_BlockEntry * capacity).from_address(s.table)

@@ -90,6 +90,9 @@ def test_control_loop_with_plant_adds_up(firmware: Callable[[str, str], Path]) -
     rows = {r.name: r for r in _assert_adds_up(profiler)}
     assert rows[SLEEP_ROW].cycles > 0 and rows[EXCEPTION_ROW].cycles > 0
     assert rows["IRQ0_Handler"].calls > 0
+    fast_return = profiler.cpu.fast_return
+    if fast_return is not None:  # profiling keeps the native exception return
+        assert fast_return.served() > 0
 
 
 @pytest.mark.parametrize("inline", ["1", "0"], ids=["inline-clock", "block-hook"])
