@@ -1,5 +1,5 @@
 """Builds the native helpers (cycle clock, TLB fill, exception frames, plant DOPRI5): plain shared
-libraries cosim loads with ctypes."""
+libraries cosim loads with ctypes; and the ZOH event scan, a Python extension module."""
 
 from setuptools import Extension, setup
 
@@ -31,6 +31,13 @@ setup(
             extra_compile_args=["-O2", "-std=c99", "-ffp-contract=off", "-fno-fast-math"],
             libraries=["m"],
             optional=True,  # without a compiler the Python DOPRI5 takes over
+        ),
+        Extension(
+            "cosim.analog.native._zohscan",
+            sources=["cosim/analog/native/_zohscan.c"],
+            # No fused multiply-add: the event values must round as their expressions do.
+            extra_compile_args=["-O2", "-std=c99", "-ffp-contract=off", "-fno-fast-math"],
+            optional=True,  # without a compiler the numpy ZOH step and scan take over
         ),
         Extension(
             "cosim.sync._fastio",

@@ -250,7 +250,8 @@ def test_advance_quiet_gives_advances_bits_or_hands_an_event_back(resonance_hz: 
 
     quiet_plant, plant = DiskActuator(resonance_hz=resonance_hz), DiskActuator(
         resonance_hz=resonance_hz)
-    quiet_solver, solver = ZohSolver(), ZohSolver()
+    # The numpy path's property (the native one agrees to rounding: test_zoh_native.py).
+    quiet_solver, solver = ZohSolver(native=False), ZohSolver(native=False)
     x_quiet = x = plant.initial_state()
     quiet_plant.initial_state()
     u = np.array([3.3])  # full current: the bridge saturates on the way

@@ -25,6 +25,7 @@ from cosim.analog.solvers.events import (
     compile_affine_scan,
 )
 from cosim.analog.solvers.zoh_discretisation import ZohDiscretisation
+from cosim.analog.solvers.zoh_native import NativeAdvance, event_table, native_advance
 
 # Half a time constant of the fastest mode (about 1/12 of the period of an oscillatory
 # one) between event samples: an event function cannot cross zero and come back inside
@@ -44,11 +45,16 @@ class ZohSolver:
     when the eigenvector matrix's (scale-free) condition number is at most
     ``max_condition``; otherwise scipy's expm is used.  Either way the propagation
     matrices are cached per interval length.
+
+    ``native`` (default: when built and not switched off, see
+    :mod:`cosim.analog.solvers.zoh_native`) takes a quiet synchronisation of a plant with
+    affine events in one C call; None lets the environment decide.
     """
 
     def __init__(self, *, cache_size: int = 256, fast_path: bool = True,
                  max_condition: float = 1e3, max_event_samples: int = 64,
-                 event_time_tolerance_s: float = 1e-15, max_events: int = 10_000) -> None:
+                 event_time_tolerance_s: float = 1e-15, max_events: int = 10_000,
+                 native: bool | None = None) -> None:
         self.cache_size = cache_size
         self.fast_path = fast_path
         self.max_condition = max_condition
@@ -62,7 +68,14 @@ class ZohSolver:
         # The last event set seen and its compiled scan (None: not every event is affine).
         self._last_specs: tuple[EventSpec, ...] | None = None
         self._last_scan: AffineScan | None = None
-        self._scans: dict[tuple[int, ...], tuple[tuple[AffineEvent, ...], AffineScan]] = {}
+        self._scans: dict[tuple[int, ...], tuple[tuple[AffineEvent, ...], AffineScan,
+                                                 np.ndarray | None]] = {}
+        # The C step-and-scan and the last event set's table for it (None: numpy's path).
+        self._native: NativeAdvance | None = native_advance() if native is not False else None
+        if native and self._native is None:
+            raise SolverError("ZohSolver(native=True): the _zohscan extension is not built "
+                              "or COSIM_NATIVE_PLANT/COSIM_FASTIO switch it off")
+        self._last_table: np.ndarray | None = None
 
     def discretisation(self, plant: Plant) -> ZohDiscretisation:
         """The discretisation of the plant's current linear form (built once per form)."""
@@ -114,6 +127,12 @@ class ZohSolver:
         if scan is None:
             return None
         samples = self._sample_count(disc, h_s)
+        native, table = self._native, self._last_table
+        if native is not None and table is not None:
+            x_end = np.empty(x0.shape[0])
+            if native(disc.stacked_matrices(h_s, samples), samples, x0, u, table, x_end):
+                return None
+            return x_end
         if samples == 1:  # as in _segment: the one sample is propagate's end state
             x_end = disc.propagate(x0, u, h_s)
             rows = [x_end.tolist()]
@@ -138,6 +157,7 @@ class ZohSolver:
         if specs is self._last_specs:
             return self._last_scan
         scan: AffineScan | None = None
+        table: np.ndarray | None = None
         forms = tuple(spec.affine for spec in specs if spec.affine is not None)
         if len(forms) == len(specs):
             directions = tuple(spec.direction for spec in specs)
@@ -151,12 +171,13 @@ class ZohSolver:
                             f"{type(plant).__name__}: affine event {spec.name!r} has "
                             f"C{form.C.shape} and D{form.D.shape} for {n} states, {m} inputs")
                 # The forms stay referenced by the entry, so their ids cannot be reused.
-                entry = (forms, compile_affine_scan(forms, directions))
+                entry = (forms, compile_affine_scan(forms, directions),
+                         event_table(forms, directions, n, m))
                 if len(self._scans) >= _EVENT_SETS_KEPT:
                     self._scans.pop(next(iter(self._scans)))
                 self._scans[key] = entry
-            scan = entry[1]
-        self._last_specs, self._last_scan = specs, scan
+            scan, table = entry[1], entry[2]
+        self._last_specs, self._last_scan, self._last_table = specs, scan, table
         return scan
 
     def _segment(self, plant: Plant, t_a_s: float, x_a: np.ndarray, u: np.ndarray,

@@ -162,6 +162,11 @@ class ZohDiscretisation:
 
     # --- using M ----------------------------------------------------------------------
 
+    def stacked_matrices(self, h_s: float, samples: int) -> np.ndarray:
+        """M at every ``sample_offsets_s(h_s, samples)`` (s), stacked as ``states_along``
+        uses them: ``samples`` blocks of n rows of n + m, C-contiguous, read-only."""
+        return self._stacked(h_s, samples)
+
     def matrices(self, h_s: float) -> tuple[np.ndarray, np.ndarray]:
         """(Φ(h) - I, Γ(h)) for interval ``h_s`` (s), read-only, from a bounded LRU cache."""
         stacked = self._stacked(h_s, 1)

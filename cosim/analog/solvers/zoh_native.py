@@ -1,0 +1,72 @@
+"""The ZOH step and affine event scan of a piecewise-linear plant in C (``_zohscan.c``).
+
+``ZohSolver.advance_quiet`` in numpy is the reference. With the extension built, a
+synchronisation of a plant whose every event declares its affine form (``disk_actuator``)
+is one C call instead: the states at the scan's samples from the cached stacked
+matrices, every event at each of them, and the end state when nothing crosses. A crossing
+goes back to the Python path, which locates it from the same start. The event values
+are the bits of the Python scan; the states agree with numpy's to the last bits (its
+matrix product may sum in another order), which the tests bound.
+
+``COSIM_NATIVE_PLANT=0`` or ``COSIM_FASTIO=0`` (read when a solver is made), or
+``ZohSolver(native=False)``, keeps the numpy path.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+from collections.abc import Callable, Sequence
+from types import ModuleType
+
+import numpy as np
+
+from cosim.analog.plant import AffineEvent
+
+NativeAdvance = Callable[[np.ndarray, int, np.ndarray, np.ndarray, np.ndarray, np.ndarray], int]
+"""(stacked M, samples, x0, u, event table, out) -> 0 (out holds the end state) or 1."""
+
+MAX_STATES, MAX_INPUTS, MAX_EVENTS = 32, 8, 16  # as _zohscan.c's ZS_MAX_*
+_OFF_VALUES = ("0", "off", "no", "false")
+
+
+def _module() -> ModuleType | None:
+    try:
+        return importlib.import_module("cosim.analog.native._zohscan")
+    except ImportError:
+        return None
+
+
+def native_advance() -> NativeAdvance | None:
+    """The C step-and-scan, or None: not built, or switched off by ``COSIM_NATIVE_PLANT=0``
+    or ``COSIM_FASTIO=0``."""
+    if os.environ.get("COSIM_NATIVE_PLANT", "1").strip().lower() in _OFF_VALUES:
+        return None
+    if os.environ.get("COSIM_FASTIO", "1").strip().lower() in _OFF_VALUES:
+        return None
+    module = _module()
+    if module is None:
+        return None
+    advance: NativeAdvance = module.advance
+    return advance
+
+
+def event_table(forms: Sequence[AffineEvent], directions: Sequence[int], n_states: int,
+                n_inputs: int) -> np.ndarray | None:
+    """The C scan's description of these events (see ``_zohscan.c``), or None when the
+    plant is too large for it."""
+    if not (0 < n_states <= MAX_STATES and n_inputs <= MAX_INPUTS
+            and len(forms) <= MAX_EVENTS):
+        return None
+    values: list[float] = [float(len(forms))]
+    for form, direction in zip(forms, directions, strict=True):
+        rows = form.C.shape[0]
+        values += [float(direction), float(rows)]
+        for k in range(rows):
+            values += form.C[k].tolist()
+            # An event without input terms has D of width 0: its input coefficients are 0.
+            values += form.D[k].tolist() if form.D.shape[1] else [0.0] * n_inputs
+            values.append(float(form.e[k]))
+    table = np.array(values, dtype=float)
+    table.setflags(write=False)
+    return table
