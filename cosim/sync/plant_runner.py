@@ -94,6 +94,8 @@ class PlantRunner:
         # at the end, or None to take ``advance``.
         self._advance_quiet: Callable[..., np.ndarray | None] | None = getattr(
             solver, "advance_quiet", None)
+        # Whether it also leaves the outputs at its end state (``quiet_outputs``).
+        self._quiet_outputs = hasattr(solver, "quiet_outputs")
 
     # --- advancing ------------------------------------------------------------------
 
@@ -107,12 +109,15 @@ class PlantRunner:
             return
         target_s = cycles / self.clock_hz
         quiet = self._advance_quiet
+        outputs: list[float] | None = None
         if quiet is not None and self.time_s < target_s:
             # No event on the way (the common case): the solver's result in one call.
             state = quiet(self.plant, self.time_s, self.state, self.inputs, target_s)
             if state is not None:
                 self.time_s = target_s
                 self.state = state
+                if self._quiet_outputs:  # the outputs there too, when the solver has them
+                    outputs = self._solver.quiet_outputs
         while self.time_s < target_s:
             time_s, state, located = self.solver.advance(
                 self.plant, self.time_s, self.state, self.inputs, target_s, stop_at_event=True)
@@ -125,7 +130,7 @@ class PlantRunner:
         self.time_s = target_s
         self.cycles = cycles
         self.syncs += 1
-        self._output_values = None
+        self._output_values = outputs
         for listener in self.on_commit:
             listener(cycles)
 

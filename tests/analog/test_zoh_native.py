@@ -61,8 +61,12 @@ def test_a_quiet_step_agrees_with_numpy_and_both_see_the_same_crossings() -> Non
             assert (got is None) == (want is None)
             if got is None:
                 crossings += 1
+                assert native.quiet_outputs is None
             else:
                 assert got.tolist() == pytest.approx(want.tolist(), rel=1e-12, abs=1e-15)
+                assert native.quiet_outputs == pytest.approx(
+                    plant.output(h_s, got, u).tolist(), rel=1e-12, abs=1e-12)
+                assert python.quiet_outputs is None
     assert crossings > 10  # the sample states cross the switching surfaces often enough
 
 
@@ -76,3 +80,24 @@ def test_native_false_keeps_numpy_and_the_switches_turn_it_off(
         with pytest.raises(SolverError, match="_zohscan"):
             ZohSolver(native=True)
         monkeypatch.delenv(variable)
+
+
+class _SquaredOutput(DiskActuator):
+    """The disk with a position output that is not its linear form's C x + D u."""
+
+    def output(self, t_s: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """As the disk's, with the position squared (tracks²)."""
+        y = super().output(t_s, x, u)
+        y[0] = y[0] * y[0]
+        return y
+
+
+def test_outputs_come_from_the_plant_when_they_are_not_its_linear_form() -> None:
+    plant, solver = _SquaredOutput(), ZohSolver(native=True)
+    x = plant.initial_state()
+    x[2] = 1e-3
+    got = solver.advance_quiet(plant, 0.0, x, np.array([1.65]), 1e-6)
+    assert got is not None and solver.quiet_outputs is None
+    plain = DiskActuator()
+    assert solver.advance_quiet(plain, 0.0, x, np.array([1.65]), 1e-6) is not None
+    assert solver.quiet_outputs is not None

@@ -3,12 +3,14 @@
  * (cosim/analog/solvers/zoh_native.py calls it; ZohSolver.advance_quiet in numpy is the
  * reference).
  *
- * advance(stacked, samples, x0, u, table, out) computes the states at the scan's sample
+ * advance(stacked, samples, x0, u, table, out, cd, y) computes the states at the scan's sample
  * offsets from the cached stacked matrices M(k h / samples) = [Phi - I, Gamma] (one block
  * of n rows of n + m per sample), x_k = x0 + M_k [x0; u], and evaluates every affine event
  * at x0 and at each x_k with the crossing rule of cosim/analog/solvers/events.py. It
  * returns 0 with the end state in ``out`` when nothing crosses, 1 when something does
  * (``out`` is then meaningless and Python locates the crossing from x0 on its own path).
+ * With p > 0 rows of cd = [C D] (``y`` of p doubles; both may be empty), a quiet step also
+ * gives the outputs C x_end + D u in ``y``, summed left to right.
  *
  * The event values are the bits of AffineEvent.expression (zero coefficients skipped, the
  * terms summed left to right, the offset last, the larger row kept), so a crossing is
@@ -64,10 +66,11 @@ static int crossed(int direction, double before, double after)
 
 static PyObject *zs_advance(PyObject *self, PyObject *args)
 {
-    Py_buffer stacked, x0b, ub, table, out;
+    Py_buffer stacked, x0b, ub, table, out, cd, yb;
     Py_ssize_t samples;
     (void)self;
-    if (!PyArg_ParseTuple(args, "y*ny*y*y*w*", &stacked, &samples, &x0b, &ub, &table, &out))
+    if (!PyArg_ParseTuple(args, "y*ny*y*y*w*y*w*", &stacked, &samples, &x0b, &ub, &table,
+                          &out, &cd, &yb))
         return NULL;
     PyObject *result = NULL;
     long n = (long)(x0b.len / (Py_ssize_t)sizeof(double));
@@ -77,7 +80,8 @@ static PyObject *zs_advance(PyObject *self, PyObject *args)
     long table_len = (long)(table.len / (Py_ssize_t)sizeof(double));
     if (n < 1 || n > ZS_MAX_STATES || m > ZS_MAX_INPUTS || samples < 1
         || stacked.len != (Py_ssize_t)(samples * n * (n + m) * sizeof(double))
-        || out.len != x0b.len || table_len < 1) {
+        || out.len != x0b.len || table_len < 1
+        || cd.len != (Py_ssize_t)(yb.len / (Py_ssize_t)sizeof(double) * (n + m) * sizeof(double))) {
         PyErr_SetString(PyExc_ValueError, "zohscan.advance: inconsistent sizes");
         goto done;
     }
@@ -128,9 +132,20 @@ static PyObject *zs_advance(PyObject *self, PyObject *args)
             g[e] = h;
         }
     }
-    if (!crossing)
+    if (!crossing) {
         for (long i = 0; i < n; i++)
-            x_end[i] = x[i];
+            x_end[i] = z[i] = x[i];
+        long p = (long)(yb.len / (Py_ssize_t)sizeof(double));
+        const double *c = cd.buf;
+        double *y = yb.buf;
+        for (long i = 0; i < p; i++) {
+            const double *row = c + i * (n + m);
+            double sum = row[0] * z[0];
+            for (long j = 1; j < n + m; j++)
+                sum += row[j] * z[j];
+            y[i] = sum;
+        }
+    }
     result = PyLong_FromLong(crossing);
 done:
     PyBuffer_Release(&stacked);
@@ -138,6 +153,8 @@ done:
     PyBuffer_Release(&ub);
     PyBuffer_Release(&table);
     PyBuffer_Release(&out);
+    PyBuffer_Release(&cd);
+    PyBuffer_Release(&yb);
     return result;
 }
 
@@ -182,7 +199,8 @@ static PyMethodDef zs_methods[] = {
     {"values", zs_values, METH_VARARGS,
      "values(table, x, u, out): every event's value at (x, u) into out"},
     {"advance", zs_advance, METH_VARARGS,
-     "advance(stacked, samples, x0, u, table, out) -> 0 (out: end state) or 1 (a crossing)"},
+     "advance(stacked, samples, x0, u, table, out, cd, y) -> 0 (out: end state, y: its "
+     "outputs) or 1 (a crossing)"},
     {NULL, NULL, 0, NULL},
 };
 

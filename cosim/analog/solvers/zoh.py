@@ -25,7 +25,13 @@ from cosim.analog.solvers.events import (
     compile_affine_scan,
 )
 from cosim.analog.solvers.zoh_discretisation import ZohDiscretisation
-from cosim.analog.solvers.zoh_native import NativeAdvance, event_table, native_advance
+from cosim.analog.solvers.zoh_native import (
+    NO_OUTPUTS,
+    NativeAdvance,
+    event_table,
+    native_advance,
+    output_matrix,
+)
 
 # Half a time constant of the fastest mode (about 1/12 of the period of an oscillatory
 # one) between event samples: an event function cannot cross zero and come back inside
@@ -76,6 +82,12 @@ class ZohSolver:
             raise SolverError("ZohSolver(native=True): the _zohscan extension is not built "
                               "or COSIM_NATIVE_PLANT/COSIM_FASTIO switch it off")
         self._last_table: np.ndarray | None = None
+        # [C D] of each form whose outputs the native step computes (NO_OUTPUTS: it does not).
+        self._output_matrices: dict[int, tuple[LinearForm, np.ndarray]] = {}
+        self._last_outputs_matrix = NO_OUTPUTS
+        self.quiet_outputs: list[float] | None = None
+        """The plant's outputs at the state the last ``advance_quiet`` returned, when the
+        native step computed them (units of ``plant.outputs``), else None."""
 
     def discretisation(self, plant: Plant) -> ZohDiscretisation:
         """The discretisation of the plant's current linear form (built once per form)."""
@@ -98,6 +110,18 @@ class ZohSolver:
                 self._forms.pop(next(iter(self._forms)))
             self._forms[id(form)] = entry
         self._last_form, self._last = entry
+        if self._native is not None:
+            self._last_outputs_matrix = self._outputs_of(plant, form)
+        return entry[1]
+
+    def _outputs_of(self, plant: Plant, form: LinearForm) -> np.ndarray:
+        entry = self._output_matrices.get(id(form))
+        if entry is None or entry[0] is not form:
+            matrix = output_matrix(plant, form)
+            entry = (form, NO_OUTPUTS if matrix is None else matrix)
+            if len(self._output_matrices) >= _FORMS_KEPT:
+                self._output_matrices.pop(next(iter(self._output_matrices)))
+            self._output_matrices[id(form)] = entry
         return entry[1]
 
     def advance(self, plant: Plant, t0_s: float, x0: np.ndarray, u: np.ndarray, t1_s: float,
@@ -113,9 +137,12 @@ class ZohSolver:
                       t1_s: float) -> np.ndarray | None:
         """The exact state at ``t1_s`` (s) when no event crosses on the way, else None
         (``advance`` then locates the event). The common case of a synchronisation in one
-        call: the same arithmetic as ``advance``, so the same bits, without its argument
-        checks. For a caller that passes float vectors of the plant's sizes and
-        ``t1_s > t0_s`` (the PlantRunner)."""
+        call, without ``advance``'s argument checks: on the numpy path the same arithmetic
+        as ``advance``, so the same bits; on the native path (affine events) one C call,
+        equal to rounding, which also sets ``quiet_outputs``. For a caller that passes
+        C-contiguous float vectors of the plant's sizes and ``t1_s > t0_s`` (the
+        PlantRunner)."""
+        self.quiet_outputs = None
         h_s = t1_s - t0_s
         disc = self._last
         if disc is None or plant.linear() is not self._last_form:
@@ -130,8 +157,13 @@ class ZohSolver:
         native, table = self._native, self._last_table
         if native is not None and table is not None:
             x_end = np.empty(x0.shape[0])
-            if native(disc.stacked_matrices(h_s, samples), samples, x0, u, table, x_end):
+            matrix = self._last_outputs_matrix
+            y = np.empty(matrix.shape[0])
+            if native(disc.stacked_matrices(h_s, samples), samples, x0, u, table, x_end,
+                      matrix, y):
                 return None
+            if matrix.shape[0]:
+                self.quiet_outputs = y.tolist()
             return x_end
         if samples == 1:  # as in _segment: the one sample is propagate's end state
             x_end = disc.propagate(x0, u, h_s)

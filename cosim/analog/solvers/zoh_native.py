@@ -21,10 +21,14 @@ from types import ModuleType
 
 import numpy as np
 
-from cosim.analog.plant import AffineEvent
+from cosim.analog.plant import AffineEvent, LinearForm, Plant
 
-NativeAdvance = Callable[[np.ndarray, int, np.ndarray, np.ndarray, np.ndarray, np.ndarray], int]
-"""(stacked M, samples, x0, u, event table, out) -> 0 (out holds the end state) or 1."""
+NativeAdvance = Callable[[np.ndarray, int, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                          np.ndarray, np.ndarray], int]
+"""(stacked M, samples, x0, u, event table, out, [C D], y) -> 0 (out holds the end state,
+y its outputs) or 1 (a crossing)."""
+NO_OUTPUTS = np.zeros(0)
+NO_OUTPUTS.setflags(write=False)
 
 MAX_STATES, MAX_INPUTS, MAX_EVENTS = 32, 8, 16  # as _zohscan.c's ZS_MAX_*
 _OFF_VALUES = ("0", "off", "no", "false")
@@ -70,3 +74,22 @@ def event_table(forms: Sequence[AffineEvent], directions: Sequence[int], n_state
     table = np.array(values, dtype=float)
     table.setflags(write=False)
     return table
+
+
+def output_matrix(plant: Plant, form: LinearForm) -> np.ndarray | None:
+    """[C D] of ``form`` (C-contiguous, read-only) when ``plant.output`` is C x + D u in
+    that form (checked at two points and two times, to 1e-12), else None: then the
+    outputs are the plant's own to compute."""
+    n, m, p = len(plant.states), len(plant.inputs), len(plant.outputs)
+    if form.C.shape != (p, n) or form.D.shape != (p, m) or p == 0:
+        return None
+    matrix = np.ascontiguousarray(np.hstack((form.C, form.D)), dtype=float)
+    for t_s, scale in ((0.0, 1.0), (1.0, -0.75)):
+        x = scale * (1.0 + 0.25 * np.arange(n))
+        u = scale * (0.5 - 0.125 * np.arange(m))
+        got = np.asarray(plant.output(t_s, x, u), dtype=float)
+        if got.shape != (p,) or not np.allclose(got, matrix @ np.concatenate((x, u)),
+                                                rtol=1e-12, atol=1e-300):
+            return None
+    matrix.setflags(write=False)
+    return matrix
