@@ -237,6 +237,9 @@ class Plant(abc.ABC):
 
     ``solver_tolerances`` may recommend an adaptive solver's ``rtol`` and ``atol`` (in
     state units, one value or one per state); a solver given its own tolerances uses them.
+
+    ``outputs_linear`` declares that ``output`` is C x + D u of ``linear()`` in every mode,
+    so a solver may compute the outputs with the state (the native ZOH step does).
     """
 
     states: tuple[Signal, ...] = ()
@@ -244,6 +247,7 @@ class Plant(abc.ABC):
     outputs: tuple[Signal, ...] = ()
     parameters: dict[str, Parameter]
     mode_attributes: tuple[str, ...] = ()
+    outputs_linear: bool = False
     solver_tolerances: Mapping[str, float | tuple[float, ...]] | None = None
 
     def __init__(self, **overrides: float) -> None:

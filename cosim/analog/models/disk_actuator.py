@@ -136,6 +136,7 @@ class DiskActuator(Plant):
         Parameter("initial_track", 0.0, "", "head position at t = 0, tracks"),
     )
     mode_attributes = ("mode", "overspeed_count", "saturation_count")
+    outputs_linear = True  # output() is the mode's C x + D u
 
     def __init__(self, **overrides: float) -> None:
         """Overrides by name, in the declared units (see ``parameters``)."""

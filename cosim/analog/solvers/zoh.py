@@ -84,7 +84,7 @@ class ZohSolver:
         self._last_table: np.ndarray | None = None
         # [C D] of each form whose outputs the native step computes (NO_OUTPUTS: it does not).
         self._output_matrices: dict[int, tuple[LinearForm, np.ndarray]] = {}
-        self._last_outputs_matrix = NO_OUTPUTS
+        self._last_outputs_matrix: np.ndarray | None = None
         self.quiet_outputs: list[float] | None = None
         """The plant's outputs at the state the last ``advance_quiet`` returned, when the
         native step computed them (units of ``plant.outputs``), else None."""
@@ -110,8 +110,7 @@ class ZohSolver:
                 self._forms.pop(next(iter(self._forms)))
             self._forms[id(form)] = entry
         self._last_form, self._last = entry
-        if self._native is not None:
-            self._last_outputs_matrix = self._outputs_of(plant, form)
+        self._last_outputs_matrix = None  # found on the native step's first use
         return entry[1]
 
     def _outputs_of(self, plant: Plant, form: LinearForm) -> np.ndarray:
@@ -158,6 +157,10 @@ class ZohSolver:
         if native is not None and table is not None:
             x_end = np.empty(x0.shape[0])
             matrix = self._last_outputs_matrix
+            if matrix is None:
+                form = self._last_form
+                assert form is not None  # set with disc
+                matrix = self._last_outputs_matrix = self._outputs_of(plant, form)
             y = np.empty(matrix.shape[0])
             if native(disc.stacked_matrices(h_s, samples), samples, x0, u, table, x_end,
                       matrix, y):

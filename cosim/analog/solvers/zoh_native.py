@@ -77,11 +77,12 @@ def event_table(forms: Sequence[AffineEvent], directions: Sequence[int], n_state
 
 
 def output_matrix(plant: Plant, form: LinearForm) -> np.ndarray | None:
-    """[C D] of ``form`` (C-contiguous, read-only) when ``plant.output`` is C x + D u in
-    that form (checked at two points and two times, to 1e-12), else None: then the
-    outputs are the plant's own to compute."""
+    """[C D] of ``form`` (C-contiguous, read-only) when the plant declares
+    ``outputs_linear`` and ``plant.output`` agrees (checked at two points and two times, to
+    1e-12), else None: then the outputs are the plant's own to compute."""
     n, m, p = len(plant.states), len(plant.inputs), len(plant.outputs)
-    if form.C.shape != (p, n) or form.D.shape != (p, m) or p == 0:
+    if not plant.outputs_linear or form.C.shape != (p, n) or form.D.shape != (p, m) \
+            or p == 0:
         return None
     matrix = np.ascontiguousarray(np.hstack((form.C, form.D)), dtype=float)
     for t_s, scale in ((0.0, 1.0), (1.0, -0.75)):
