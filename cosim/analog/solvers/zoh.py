@@ -82,6 +82,9 @@ class ZohSolver:
             raise SolverError("ZohSolver(native=True): the _zohscan extension is not built "
                               "or COSIM_NATIVE_PLANT/COSIM_FASTIO switch it off")
         self._last_table: np.ndarray | None = None
+        # h -> (samples, stacked matrices) of the native step, for discretisation _steps_of.
+        self._steps: dict[float, tuple[int, np.ndarray]] = {}
+        self._steps_of: ZohDiscretisation | None = None
         # [C D] of each form whose outputs the native step computes (NO_OUTPUTS: it does not).
         self._output_matrices: dict[int, tuple[LinearForm, np.ndarray]] = {}
         self._last_outputs_matrix: np.ndarray | None = None
@@ -152,9 +155,14 @@ class ZohSolver:
         scan = self._last_scan if specs is self._last_specs else self._affine_scan(plant, specs)
         if scan is None:
             return None
-        samples = self._sample_count(disc, h_s)
         native, table = self._native, self._last_table
         if native is not None and table is not None:
+            # The sample count and matrices of this interval length, kept beside the
+            # discretisation's LRU (they are a function of h alone: the same arrays).
+            step = self._steps.get(h_s)
+            if step is None or self._steps_of is not disc:
+                step = self._native_step(disc, h_s)
+            samples, stacked = step
             x_end = np.empty(x0.shape[0])
             matrix = self._last_outputs_matrix
             if matrix is None:
@@ -162,12 +170,12 @@ class ZohSolver:
                 assert form is not None  # set with disc
                 matrix = self._last_outputs_matrix = self._outputs_of(plant, form)
             y = np.empty(matrix.shape[0])
-            if native(disc.stacked_matrices(h_s, samples), samples, x0, u, table, x_end,
-                      matrix, y):
+            if native(stacked, samples, x0, u, table, x_end, matrix, y):
                 return None
             if matrix.shape[0]:
                 self.quiet_outputs = y.tolist()
             return x_end
+        samples = self._sample_count(disc, h_s)
         if samples == 1:  # as in _segment: the one sample is propagate's end state
             x_end = disc.propagate(x0, u, h_s)
             rows = [x_end.tolist()]
@@ -176,6 +184,15 @@ class ZohSolver:
             x_end = states[-1]
             rows = states.tolist()
         return None if scan(x0.tolist(), rows, u.tolist()) else x_end
+
+    def _native_step(self, disc: ZohDiscretisation, h_s: float) -> tuple[int, np.ndarray]:
+        """(samples, stacked matrices) of an interval of ``h_s`` (s), kept for ``disc``."""
+        if self._steps_of is not disc or len(self._steps) >= self.cache_size:
+            self._steps.clear()  # another mode, or as many lengths as the LRU keeps
+            self._steps_of = disc
+        samples = self._sample_count(disc, h_s)
+        step = self._steps[h_s] = (samples, disc.stacked_matrices(h_s, samples))
+        return step
 
     def _sample_count(self, disc: ZohDiscretisation, h_s: float) -> int:
         rate_per_s = disc.fastest_rate_per_s
