@@ -101,3 +101,16 @@ def test_outputs_come_from_the_plant_when_they_are_not_its_linear_form() -> None
     plain = DiskActuator()
     assert solver.advance_quiet(plain, 0.0, x, np.array([1.65]), 1e-6) is not None
     assert solver.quiet_outputs is not None
+
+
+def test_a_vector_the_c_step_cannot_take_goes_the_numpy_way() -> None:
+    plant = DiskActuator()
+    native, python = ZohSolver(native=True), ZohSolver(native=False)
+    wide = np.repeat(plant.initial_state(), 2)
+    x0 = wide[::2]  # the same state, not C-contiguous
+    assert not x0.flags.c_contiguous
+    u = np.array([2.0])
+    got = native.advance_quiet(plant, 0.0, x0, u, 2e-5)
+    want = python.advance_quiet(plant, 0.0, x0.copy(), u, 2e-5)
+    assert got is not None and want is not None
+    assert got.tobytes() == want.tobytes() and native.quiet_outputs is None

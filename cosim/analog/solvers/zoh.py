@@ -170,11 +170,16 @@ class ZohSolver:
                 assert form is not None  # set with disc
                 matrix = self._last_outputs_matrix = self._outputs_of(plant, form)
             y = np.empty(matrix.shape[0])
-            if native(stacked, samples, x0, u, table, x_end, matrix, y):
+            try:
+                crossing = native(stacked, samples, x0, u, table, x_end, matrix, y)
+            except (BufferError, ValueError):
+                crossing = -1  # not C-contiguous vectors of the plant's sizes: numpy's path
+            if crossing == 1:
                 return None
-            if matrix.shape[0]:
-                self.quiet_outputs = y.tolist()
-            return x_end
+            if crossing == 0:
+                if matrix.shape[0]:
+                    self.quiet_outputs = y.tolist()
+                return x_end
         samples = self._sample_count(disc, h_s)
         if samples == 1:  # as in _segment: the one sample is propagate's end state
             x_end = disc.propagate(x0, u, h_s)
