@@ -25,6 +25,13 @@ from cosim.analog.solvers.events import (
     compile_affine_scan,
 )
 from cosim.analog.solvers.zoh_discretisation import ZohDiscretisation
+from cosim.analog.solvers.zoh_native import (
+    NO_OUTPUTS,
+    NativeAdvance,
+    event_table,
+    native_advance,
+    output_matrix,
+)
 
 # Half a time constant of the fastest mode (about 1/12 of the period of an oscillatory
 # one) between event samples: an event function cannot cross zero and come back inside
@@ -44,11 +51,16 @@ class ZohSolver:
     when the eigenvector matrix's (scale-free) condition number is at most
     ``max_condition``; otherwise scipy's expm is used.  Either way the propagation
     matrices are cached per interval length.
+
+    ``native`` (default: when built and not switched off, see
+    :mod:`cosim.analog.solvers.zoh_native`) takes a quiet synchronisation of a plant with
+    affine events in one C call; None lets the environment decide.
     """
 
     def __init__(self, *, cache_size: int = 256, fast_path: bool = True,
                  max_condition: float = 1e3, max_event_samples: int = 64,
-                 event_time_tolerance_s: float = 1e-15, max_events: int = 10_000) -> None:
+                 event_time_tolerance_s: float = 1e-15, max_events: int = 10_000,
+                 native: bool | None = None) -> None:
         self.cache_size = cache_size
         self.fast_path = fast_path
         self.max_condition = max_condition
@@ -62,7 +74,23 @@ class ZohSolver:
         # The last event set seen and its compiled scan (None: not every event is affine).
         self._last_specs: tuple[EventSpec, ...] | None = None
         self._last_scan: AffineScan | None = None
-        self._scans: dict[tuple[int, ...], tuple[tuple[AffineEvent, ...], AffineScan]] = {}
+        self._scans: dict[tuple[int, ...], tuple[tuple[AffineEvent, ...], AffineScan,
+                                                 np.ndarray | None]] = {}
+        # The C step-and-scan and the last event set's table for it (None: numpy's path).
+        self._native: NativeAdvance | None = native_advance() if native is not False else None
+        if native and self._native is None:
+            raise SolverError("ZohSolver(native=True): the _zohscan extension is not built "
+                              "or COSIM_NATIVE_PLANT/COSIM_FASTIO switch it off")
+        self._last_table: np.ndarray | None = None
+        # h -> (samples, stacked matrices) of the native step, for discretisation _steps_of.
+        self._steps: dict[float, tuple[int, np.ndarray]] = {}
+        self._steps_of: ZohDiscretisation | None = None
+        # [C D] of each form whose outputs the native step computes (NO_OUTPUTS: it does not).
+        self._output_matrices: dict[int, tuple[LinearForm, np.ndarray]] = {}
+        self._last_outputs_matrix: np.ndarray | None = None
+        self.quiet_outputs: list[float] | None = None
+        """The plant's outputs at the state the last ``advance_quiet`` returned, when the
+        native step computed them (units of ``plant.outputs``), else None."""
 
     def discretisation(self, plant: Plant) -> ZohDiscretisation:
         """The discretisation of the plant's current linear form (built once per form)."""
@@ -85,6 +113,17 @@ class ZohSolver:
                 self._forms.pop(next(iter(self._forms)))
             self._forms[id(form)] = entry
         self._last_form, self._last = entry
+        self._last_outputs_matrix = None  # found on the native step's first use
+        return entry[1]
+
+    def _outputs_of(self, plant: Plant, form: LinearForm) -> np.ndarray:
+        entry = self._output_matrices.get(id(form))
+        if entry is None or entry[0] is not form:
+            matrix = output_matrix(plant, form)
+            entry = (form, NO_OUTPUTS if matrix is None else matrix)
+            if len(self._output_matrices) >= _FORMS_KEPT:
+                self._output_matrices.pop(next(iter(self._output_matrices)))
+            self._output_matrices[id(form)] = entry
         return entry[1]
 
     def advance(self, plant: Plant, t0_s: float, x0: np.ndarray, u: np.ndarray, t1_s: float,
@@ -100,9 +139,12 @@ class ZohSolver:
                       t1_s: float) -> np.ndarray | None:
         """The exact state at ``t1_s`` (s) when no event crosses on the way, else None
         (``advance`` then locates the event). The common case of a synchronisation in one
-        call: the same arithmetic as ``advance``, so the same bits, without its argument
-        checks. For a caller that passes float vectors of the plant's sizes and
-        ``t1_s > t0_s`` (the PlantRunner)."""
+        call, without ``advance``'s argument checks: on the numpy path the same arithmetic
+        as ``advance``, so the same bits; on the native path (affine events) one C call,
+        equal to rounding, which also sets ``quiet_outputs``. For a caller that passes
+        C-contiguous float vectors of the plant's sizes and ``t1_s > t0_s`` (the
+        PlantRunner)."""
+        self.quiet_outputs = None
         h_s = t1_s - t0_s
         disc = self._last
         if disc is None or plant.linear() is not self._last_form:
@@ -113,6 +155,31 @@ class ZohSolver:
         scan = self._last_scan if specs is self._last_specs else self._affine_scan(plant, specs)
         if scan is None:
             return None
+        native, table = self._native, self._last_table
+        if native is not None and table is not None:
+            # The sample count and matrices of this interval length, kept beside the
+            # discretisation's LRU (they are a function of h alone: the same arrays).
+            step = self._steps.get(h_s)
+            if step is None or self._steps_of is not disc:
+                step = self._native_step(disc, h_s)
+            samples, stacked = step
+            x_end = np.empty(x0.shape[0])
+            matrix = self._last_outputs_matrix
+            if matrix is None:
+                form = self._last_form
+                assert form is not None  # set with disc
+                matrix = self._last_outputs_matrix = self._outputs_of(plant, form)
+            y = np.empty(matrix.shape[0])
+            try:
+                crossing = native(stacked, samples, x0, u, table, x_end, matrix, y)
+            except (BufferError, ValueError):
+                crossing = -1  # not C-contiguous vectors of the plant's sizes: numpy's path
+            if crossing == 1:
+                return None
+            if crossing == 0:
+                if matrix.shape[0]:
+                    self.quiet_outputs = y.tolist()
+                return x_end
         samples = self._sample_count(disc, h_s)
         if samples == 1:  # as in _segment: the one sample is propagate's end state
             x_end = disc.propagate(x0, u, h_s)
@@ -122,6 +189,15 @@ class ZohSolver:
             x_end = states[-1]
             rows = states.tolist()
         return None if scan(x0.tolist(), rows, u.tolist()) else x_end
+
+    def _native_step(self, disc: ZohDiscretisation, h_s: float) -> tuple[int, np.ndarray]:
+        """(samples, stacked matrices) of an interval of ``h_s`` (s), kept for ``disc``."""
+        if self._steps_of is not disc or len(self._steps) >= self.cache_size:
+            self._steps.clear()  # another mode, or as many lengths as the LRU keeps
+            self._steps_of = disc
+        samples = self._sample_count(disc, h_s)
+        step = self._steps[h_s] = (samples, disc.stacked_matrices(h_s, samples))
+        return step
 
     def _sample_count(self, disc: ZohDiscretisation, h_s: float) -> int:
         rate_per_s = disc.fastest_rate_per_s
@@ -138,6 +214,7 @@ class ZohSolver:
         if specs is self._last_specs:
             return self._last_scan
         scan: AffineScan | None = None
+        table: np.ndarray | None = None
         forms = tuple(spec.affine for spec in specs if spec.affine is not None)
         if len(forms) == len(specs):
             directions = tuple(spec.direction for spec in specs)
@@ -151,12 +228,13 @@ class ZohSolver:
                             f"{type(plant).__name__}: affine event {spec.name!r} has "
                             f"C{form.C.shape} and D{form.D.shape} for {n} states, {m} inputs")
                 # The forms stay referenced by the entry, so their ids cannot be reused.
-                entry = (forms, compile_affine_scan(forms, directions))
+                entry = (forms, compile_affine_scan(forms, directions),
+                         event_table(forms, directions, n, m))
                 if len(self._scans) >= _EVENT_SETS_KEPT:
                     self._scans.pop(next(iter(self._scans)))
                 self._scans[key] = entry
-            scan = entry[1]
-        self._last_specs, self._last_scan = specs, scan
+            scan, table = entry[1], entry[2]
+        self._last_specs, self._last_scan, self._last_table = specs, scan, table
         return scan
 
     def _segment(self, plant: Plant, t_a_s: float, x_a: np.ndarray, u: np.ndarray,
