@@ -28,9 +28,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from elf_patch import patched_copy
-from iss_speed import EXAMPLES, ITERATIONS_SYMBOL, run_bare_unicorn, run_cosim
-
-from cosim.iss.unicorn_calls import unicorn_patch_level
+from iss_speed import EXAMPLES, ITERATIONS_SYMBOL, run_bare_unicorn, run_cosim, unicorn_build
 
 # (short, long) iteration counts: a few seconds each under callgrind.
 WORKLOADS = {"alu_bound": (200, 600), "compute": (2, 6)}
@@ -78,8 +76,7 @@ def main() -> int:
     if valgrind is None:
         print("valgrind is missing: scripts/install-toolchain.sh --qemu installs it")
         return 2
-    level = unicorn_patch_level()
-    print(f"Unicorn: {'stock wheel' if level == 0 else f'with cosim changes, level {level}'}")
+    print(f"Unicorn: {unicorn_build()}")
     print("host instructions per guest instruction (callgrind, long run minus short run)")
     for name in args.workload or list(WORKLOADS):
         small_n, large_n = WORKLOADS[name]

@@ -101,6 +101,12 @@ def run_qemu(qemu: str, elf: Path) -> float:
     return wall_s
 
 
+def unicorn_build() -> str:
+    """Which Unicorn library runs: the stock wheel, or cosim's rebuild and its level."""
+    level = unicorn_patch_level()
+    return "stock wheel" if level == 0 else f"with cosim changes, level {level}"
+
+
 def best(samples: list[float]) -> float:
     """The fastest of repeated measurements: the least disturbed by the machine."""
     return min(samples)
@@ -157,8 +163,7 @@ def main() -> int:
     if qemu is None:
         print("qemu-system-arm is missing: scripts/install-toolchain.sh --qemu installs it")
         return 2
-    level = unicorn_patch_level()
-    print(f"Unicorn: {'stock wheel' if level == 0 else f'with cosim changes, level {level}'}")
+    print(f"Unicorn: {unicorn_build()}")
     for name in args.workload or list(WORKLOADS):
         small_n, large_n = WORKLOADS[name]
         measure(EXAMPLES / f"{name}.elf", small_n, large_n, qemu, args)

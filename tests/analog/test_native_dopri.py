@@ -20,6 +20,7 @@ from cosim.analog.models.rc_lowpass import RcLowPass
 from cosim.analog.models.stepper_motor import HALT, RELEASE, StepperMotor
 from cosim.analog.solvers import AdaptiveSolver, LocatedEvent, SolverError
 from cosim.analog.solvers.events import bracketed_crossing
+from tests.analog.stepper_drive import drive
 
 needs_native = pytest.mark.skipif(not native.available(),
                                   reason="native DOPRI5 not built (or COSIM_NATIVE_PLANT=0)")
@@ -50,25 +51,8 @@ def _drive() -> tuple[list[tuple[float, list[tuple[int, float]]]], float]:
 
 def _simulate(solver: AdaptiveSolver) -> tuple[np.ndarray, list[LocatedEvent]]:
     """(t, state) at every write and every 0.7 ms, and the located events."""
-    plant = StepperMotor()
     writes, end_s = _drive()
-    pending = dict(writes)
-    instants = sorted({round(k * 0.7e-3, 9) for k in range(1, int(end_s / 0.7e-3))}
-                      | set(pending))
-    t_s, u = 0.0, np.zeros(4)
-    x = plant.on_inputs(0.0, plant.initial_state(), u)
-    rows, events = [], []
-    for target_s in instants:
-        while t_s < target_s:
-            t_s, x, located = solver.advance(plant, t_s, x, u, target_s)
-            events += located
-        rows.append((t_s, *x))
-        if target_s in pending:
-            u = u.copy()
-            for pin, level in pending[target_s]:
-                u[pin] = level
-            x = plant.on_inputs(t_s, x, u)
-    return np.array(rows), events
+    return drive(StepperMotor(), solver, writes, end_s, observe_s=0.7e-3)
 
 
 @pytest.fixture(scope="module")

@@ -23,6 +23,7 @@ from cosim.analog.models.stepper_motor import (
     StepperMotor,
 )
 from cosim.analog.solvers import AdaptiveSolver, LocatedEvent, Solver
+from tests.analog.stepper_drive import drive
 
 ROWS = [(1, 0, 1, 0), (0, 1, 1, 0), (0, 1, 0, 1), (1, 0, 0, 1)]   # Arduino 4-wire
 PIN_GAP_S = 4e-6            # between two digitalWrite calls of one step
@@ -88,24 +89,9 @@ def _simulate(solver: Solver) -> tuple[np.ndarray, list[LocatedEvent], StepperMo
     """Observed (t, state) rows and the located events, driven like a co-simulation."""
     plant = StepperMotor()
     writes, end_s = _drive()
-    instants = sorted({round(k * OBSERVE_S, 9) for k in range(1, int(end_s / OBSERVE_S))}
-                      | {w[0] for w in writes})
-    pending = {w[0]: w for w in writes}
-    t_s, x = 0.0, plant.initial_state()
-    u = np.zeros(4)
-    x = plant.on_inputs(0.0, x, u)
-    rows, events = [], []
-    for target_s in instants:
-        while t_s < target_s:
-            t_s, x, located = solver.advance(plant, t_s, x, u, target_s)
-            events += located
-        rows.append((t_s, *x))
-        if target_s in pending:
-            _, pin, level = pending[target_s]
-            u = u.copy()
-            u[pin] = level
-            x = plant.on_inputs(t_s, x, u)
-    return np.array(rows), events, plant
+    rows, events = drive(plant, solver, [(t_s, [(pin, level)]) for t_s, pin, level in writes],
+                         end_s, OBSERVE_S)
+    return rows, events, plant
 
 
 # LSODA, and DOPRI5: the testbench's, whose restarts begin at the step size reached; it
