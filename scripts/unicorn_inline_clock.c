@@ -146,15 +146,18 @@ static void cosim_gen_clock(TCGContext *s, struct uc_struct *uc, uint64_t pc,
     tcg_gen_add_i64(s, cycles, cycles, k64);
     tcg_temp_free_i64(s, k64);
     tcg_gen_st_i64(s, cycles, state, c->cycles);
-    /* attention and stop_requested side by side: one load tests both. */
+    /* Two branches to the slow call, cheaper than joining their conditions: a deadline
+       inside the block, then attention or a stop request (side by side: one load tests
+       both) or no cost known. Each branch ends a TCG basic block: state again after it. */
+    tcg_gen_ld_i64(s, w, state, c->deadline);
+    tcg_gen_brcond_i64(s, TCG_COND_GTU, cycles, w, slow);
+    tcg_temp_free_ptr(s, state);
+    state = tcg_const_ptr(s, c->state);
     tcg_gen_ld_i64(s, flags, state, c->attention);
     k64 = tcg_const_i64(s, 0);
     op[1] = tcg_last_op(s);
     tcg_gen_or_i64(s, flags, flags, k64);
     tcg_temp_free_i64(s, k64);
-    tcg_gen_ld_i64(s, w, state, c->deadline);
-    tcg_gen_setcond_i64(s, TCG_COND_GTU, w, cycles, w);
-    tcg_gen_or_i64(s, flags, flags, w);
     tcg_gen_brcondi_i64(s, TCG_COND_NE, flags, 0, slow);
     tcg_temp_free_ptr(s, state);
 
