@@ -3,8 +3,8 @@
 
    At each block's start, translated code charges the block itself: its cost, instruction
    count and taken-branch penalty are constants in the code, asked of cosim once the
-   block's size is known. The new cycle count is stored before the one branch to the slow
-   call (so nothing is live across it), and the slow call takes back what was charged:
+   block's size is known. The new cycle count is stored before the branches to the slow
+   call (so nothing is live across them), and the slow call takes back what was charged:
    the constant cost and the pending penalty, which it recomputes from the untouched rest
    of the state. While cosim profiles, each translation also counts its executions in a
    record of its own, and the penalty of a taken branch into the record of the block
