@@ -152,8 +152,7 @@ class Cpu(FirmwareInspection):
         for segment in image.segments:
             if segment.data:
                 self.uc.mem_write(segment.physical_address, segment.data)
-        self.uc.ctl_flush_tb()  # host writes do not invalidate translated code
-        self.clock.forget_costs()
+        self.clock.forget_costs()  # and every translation
         self.reset()
 
     def reset(self) -> None:
@@ -247,8 +246,8 @@ class Cpu(FirmwareInspection):
         self._until, self._until_block = self._no_until, None
 
     def code_changed(self, address: int, length: int) -> None:
-        """Code at ``address`` was rewritten: drop its translations and block costs."""
-        self.uc.ctl_remove_cache(address, address + length)
+        """Code at ``address`` (``length`` bytes) was rewritten: drop every translation and
+        block cost (a block's cost also depends on the code around it)."""
         self.clock.forget_costs()
         self.engine.forget_vectors()
         self.mmio.forget_code()

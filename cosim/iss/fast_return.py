@@ -6,9 +6,9 @@ but the hook, the checks and the bookkeeping around it are Python. When nothing 
 pending (no tail-chain), no debugger is attached, sleep-on-exit is off and the run has no
 exact stop planned, the C hook does the return as :meth:`Cpu._return_in_hook` would (a
 taken-branch penalty it settles goes to the clock's profile while profiling) and returns
-to Unicorn. The exception it
-took off the active list waits in the record until :meth:`FastReturn.flush` applies it,
-which every Python callback and the end of each run do first. Anything else calls the
+to Unicorn. The exception it took off the active list waits in the record until
+:meth:`FastReturn.flush` applies it, which every Python callback and the end of each run
+do first. Anything else calls the
 Python hook, unchanged. ``COSIM_CLOCK=python`` keeps every return in Python.
 """
 

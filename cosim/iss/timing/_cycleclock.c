@@ -168,7 +168,7 @@ __attribute__((noinline)) static int table_grow(clock_state *s)
     if (profile) {
         free(s->profile);
         s->profile = profile;
-        if (pending >= 0) /* else it is a record, which stays */
+        if (pending >= 0) /* else a translation's record or nobody's: it stays */
             point_pending_at(s, moved_pending);
     }
     return 0;

@@ -4,9 +4,10 @@ Two implementations share one state record (:class:`ClockState`) and one block-c
 so they give identical counts by construction:
 
 * the native one, a C block hook loaded with ctypes (``_cycleclock.c``), keeps Python off
-  the per-block path. On a Unicorn rebuilt with cosim's changes (patch level 4,
-  scripts/unicorn_patch.py) translated code runs the hook's fast path inline and calls
-  the hook only for the rest (the inline clock); ``COSIM_INLINE_CLOCK=0`` keeps the hook;
+  the per-block path. On a Unicorn rebuilt with cosim's changes (scripts/unicorn_patch.py,
+  patch level 8 on) translated code charges each block its cost, a constant in its code,
+  and calls the hook only for the rest (the inline clock); ``COSIM_INLINE_CLOCK=0``
+  keeps the hook;
 * the Python one runs the same logic in a Python block hook, about 100x slower. It is
   chosen when the native library is missing, or forced with ``COSIM_CLOCK=python``.
 
@@ -343,17 +344,16 @@ class CycleClock:
             s.fallthrough_address = address + size
 
     def forget_costs(self) -> None:
-        """Drop every cached block cost, Python and native (the code in memory changed)."""
+        """The code in memory changed: drop every cached block cost, Python and native,
+        and every translation (host writes do not invalidate translated code, and the
+        inline clock's carries the costs it was made with)."""
         if self.profiling:
             self._checkpoint_profile()
         self.costs.clear()
         self._seeded.clear()
         if self._library is not None:
             self._library.cc_flush(ctypes.byref(self.state))
-        if self.inline:
-            # Translated code carries the costs it was made with. (The binding's type
-            # information lacks ctl_flush_tb.)
-            cast(Any, self._uc).ctl_flush_tb()
+        cast(Any, self._uc).ctl_flush_tb()  # (the binding's types lack ctl_flush_tb)
 
     # --- counters -------------------------------------------------------------------
 
