@@ -31,11 +31,12 @@ CPU.generic-m0  := -mcpu=cortex-m0 -mthumb
 FAULTS := fault_read_unmapped fault_write_unmapped fault_fetch_unmapped \
           fault_undefined fault_unaligned fault_exc_return \
           fault_stack_overflow fault_with_handler
-TESTS    := semantics fpu cycles systick wfi exceptions exc_frames lockstep debug_target pwm_rc uart_echo encoder profile_target $(FAULTS)
+TESTS    := semantics fpu cycles branch_exits systick wfi exceptions exc_frames lockstep debug_target pwm_rc uart_echo encoder profile_target $(FAULTS)
 EXAMPLES := demo compute alu_bound control_loop mmio_bench
 PROGS    := $(addprefix tests/,$(TESTS)) $(addprefix examples/,$(EXAMPLES))
 
 SRCS.tests/cycles     := tests/cycles.c tests/cycles.S
+SRCS.tests/branch_exits := tests/branch_exits.c tests/branch_exits.S
 SRCS.tests/exceptions := tests/exceptions.c tests/exceptions_asm.S
 srcs_of = $(or $(SRCS.$(1)),$(1).c)
 

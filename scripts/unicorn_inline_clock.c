@@ -1,42 +1,31 @@
 /* cosim: the inline cycle clock's code generator, inserted into Unicorn's
    qemu/accel/tcg/translator.c before translator_loop by scripts/unicorn_patch.py.
 
-   At each block's start, translated code charges the block itself: its cost, instruction
-   count and taken-branch penalty are constants in the code, asked of cosim once the
-   block's size is known. The new cycle count is stored before the branches to the slow
-   call (so nothing is live across them), and the slow call takes back what was charged:
-   the constant cost and the pending penalty, which it recomputes from the untouched rest
-   of the state. While cosim profiles, each translation also counts its executions in a
-   record of its own, and the penalty of a taken branch into the record of the block
-   that ended with it (before the branch: the slow call takes that back too). cosim
-   drops the translation of a block whose cost changes. */
+   At each block's start, translated code charges the block itself: its cost and
+   instruction count are constants in the code, asked of cosim once the block's size is
+   known. The new cycle count is stored before the branches to the slow call (so nothing
+   is live across them), and the slow call takes back the constant cost it charged. A
+   block ending in a conditional branch charges the branch's taken penalty on its taken
+   exit (the Arm translator calls cosim_gen_taken_exit there), so no block pays at its
+   start for asking whether the branch before it was taken. While cosim profiles, each
+   translation also counts its executions, and its taken penalties, in a record of its
+   own. cosim drops the translation of a block whose cost changes. */
+
+/* Taken exits one block can have (the Arm translator emits at most one). */
+#define COSIM_TAKEN_EXITS 2
 
 /* The ops whose constants only the finished translation knows. op[0] cycles, op[1] 1 to
    force the slow call (no cost known), op[2] instructions, op[3] address | size << 32,
-   op[4] (address + size) | taken penalty << 32, op[5] size and op[6] cycles again for
-   the slow call, op[7] the block's profile record (profiling only). */
+   op[4] size and op[5] cycles again for the slow call, op[6] the block's profile record
+   (profiling only); per taken exit, the penalty and (profiling) the record again. */
 struct cosim_clock_patch {
     bool profiling;
-    TCGOp *op[8];
+    TCGOp *op[7];
+    int taken_exits;
+    TCGOp *taken_penalty[COSIM_TAKEN_EXITS];
+    TCGOp *taken_record[COSIM_TAKEN_EXITS];
 };
 
-/* The pending penalty of a taken branch ending the block before, unless we fell through
-   to here: into penalty. */
-static void cosim_gen_pending_penalty(TCGContext *s, struct uc_cosim_clock *c,
-                                      TCGv_ptr state, uint64_t pc, TCGv_i32 penalty)
-{
-    TCGv_i32 fallthrough = tcg_temp_new_i32(s);
-    TCGv_i32 zero = tcg_const_i32(s, 0);
-    TCGv_i32 here = tcg_const_i32(s, (int32_t)pc);
-    tcg_gen_ld_i32(s, fallthrough, state, c->fallthrough);
-    tcg_gen_ld_i32(s, penalty, state, c->pending_penalty);
-    tcg_gen_movcond_i32(s, TCG_COND_EQ, penalty, fallthrough, here, zero, penalty);
-    tcg_temp_free_i32(s, here);
-    tcg_temp_free_i32(s, zero);
-    tcg_temp_free_i32(s, fallthrough);
-}
-
-/* Add a 64-bit constant, patched in later (*op), to the field at offset of base. */
 static void cosim_gen_add_patched(TCGContext *s, TCGv_ptr base, uint32_t offset, TCGOp **op)
 {
     TCGv_i64 value = tcg_temp_new_i64(s);
@@ -58,25 +47,9 @@ static void cosim_gen_store_patched(TCGContext *s, TCGv_ptr base, uint32_t offse
     tcg_temp_free_i64(s, k);
 }
 
-/* Profiling, before the branch: the penalty to the record the state names (the slow
-   call takes it back). */
-static void cosim_gen_count_penalty(TCGContext *s, struct uc_cosim_clock *c,
-                                    TCGv_ptr state, TCGv_i64 penalty)
-{
-    TCGv_ptr owner = tcg_temp_new_ptr(s);
-    TCGv_i64 value = tcg_temp_new_i64(s);
-    tcg_gen_ld_ptr(s, owner, state, c->pending_profile);
-    tcg_gen_ld_i64(s, value, owner, c->profile_taken);
-    tcg_gen_add_i64(s, value, value, penalty);
-    tcg_gen_st_i64(s, value, owner, c->profile_taken);
-    tcg_temp_free_i64(s, value);
-    tcg_temp_free_ptr(s, owner);
-}
-
-/* Profiling, once committed: an execution to this block's record, which then owns the
-   next penalty. */
+/* Profiling, once committed: an execution to this block's record. */
 static void cosim_gen_count_execution(TCGContext *s, struct uc_cosim_clock *c,
-                                      TCGv_ptr state, TCGOp **record_op)
+                                      TCGOp **record_op)
 {
     TCGv_i64 value = tcg_temp_new_i64(s);
     TCGv_ptr mine = tcg_const_ptr(s, NULL);
@@ -84,7 +57,6 @@ static void cosim_gen_count_execution(TCGContext *s, struct uc_cosim_clock *c,
     tcg_gen_ld_i64(s, value, mine, c->profile_executions);
     tcg_gen_addi_i64(s, value, value, 1);
     tcg_gen_st_i64(s, value, mine, c->profile_executions);
-    tcg_gen_st_ptr(s, mine, state, c->pending_profile);
     tcg_temp_free_ptr(s, mine);
     tcg_temp_free_i64(s, value);
 }
@@ -127,20 +99,13 @@ static void cosim_gen_clock(TCGContext *s, struct uc_struct *uc, uint64_t pc,
     TCGLabel *slow = gen_new_label(s);
     TCGLabel *done = gen_new_label(s);
     TCGv_ptr state = tcg_const_ptr(s, c->state);
-    TCGv_i32 penalty = tcg_temp_new_i32(s);
     TCGv_i64 cycles = tcg_temp_new_i64(s);
     TCGv_i64 flags = tcg_temp_new_i64(s);
     TCGv_i64 w = tcg_temp_new_i64(s);
     TCGv_i64 k64;
 
     patch->profiling = c->profiling != 0;
-    cosim_gen_pending_penalty(s, c, state, pc, penalty);
     tcg_gen_ld_i64(s, cycles, state, c->cycles);
-    tcg_gen_extu_i32_i64(s, w, penalty);
-    tcg_gen_add_i64(s, cycles, cycles, w);
-    if (patch->profiling) {
-        cosim_gen_count_penalty(s, c, state, w);
-    }
     k64 = tcg_const_i64(s, 0);
     op[0] = tcg_last_op(s);
     tcg_gen_add_i64(s, cycles, cycles, k64);
@@ -166,21 +131,67 @@ static void cosim_gen_clock(TCGContext *s, struct uc_struct *uc, uint64_t pc,
     cosim_gen_add_patched(s, state, c->instructions, &op[2]);
     cosim_gen_store_patched(s, state, c->block_address, &op[3]);
     if (patch->profiling) {
-        cosim_gen_count_execution(s, c, state, &op[7]);
+        cosim_gen_count_execution(s, c, &op[6]);
     }
-    cosim_gen_store_patched(s, state, c->fallthrough, &op[4]);
     tcg_temp_free_ptr(s, state);
     tcg_gen_br(s, done);
 
     gen_set_label(s, slow);
     ops->pc_sync(db, cpu); /* the hook may stop the CPU here */
-    cosim_gen_slow_call(s, uc, pc, &op[5], &op[6]);
+    cosim_gen_slow_call(s, uc, pc, &op[4], &op[5]);
     gen_set_label(s, done);
 
     tcg_temp_free_i64(s, w);
     tcg_temp_free_i64(s, flags);
     tcg_temp_free_i64(s, cycles);
-    tcg_temp_free_i32(s, penalty);
+}
+
+/* Called by the Arm translator on the path where a block's final conditional branch is
+   taken: charge its taken penalty (patched in later) there. next_pc NULL: a direct
+   branch, known not to fall through; else the new PC, and a branch that lands on the
+   fall-through address (fallthrough) counts as not taken, as cosim's block hook has it.
+   Does nothing unless the inline clock is generating this block. */
+void cosim_gen_taken_exit(struct uc_struct *uc, TCGv_i32 next_pc, uint32_t fallthrough)
+{
+    struct cosim_clock_patch *patch = uc->cosim_patch;
+    struct uc_cosim_clock *c = uc->cosim_clock;
+    TCGContext *s = uc->tcg_ctx;
+    TCGv_ptr state, record;
+    TCGv_i64 penalty, value;
+    int k;
+
+    if (patch == NULL || patch->op[0] == NULL || patch->taken_exits == COSIM_TAKEN_EXITS) {
+        return;
+    }
+    k = patch->taken_exits++;
+    penalty = tcg_const_i64(s, 0);
+    patch->taken_penalty[k] = tcg_last_op(s);
+    if (next_pc != NULL) {
+        TCGv_i64 next = tcg_temp_new_i64(s);
+        TCGv_i64 here = tcg_const_i64(s, fallthrough);
+        TCGv_i64 zero = tcg_const_i64(s, 0);
+        tcg_gen_extu_i32_i64(s, next, next_pc);
+        tcg_gen_movcond_i64(s, TCG_COND_EQ, penalty, next, here, zero, penalty);
+        tcg_temp_free_i64(s, zero);
+        tcg_temp_free_i64(s, here);
+        tcg_temp_free_i64(s, next);
+    }
+    value = tcg_temp_new_i64(s);
+    state = tcg_const_ptr(s, c->state);
+    tcg_gen_ld_i64(s, value, state, c->cycles);
+    tcg_gen_add_i64(s, value, value, penalty);
+    tcg_gen_st_i64(s, value, state, c->cycles);
+    tcg_temp_free_ptr(s, state);
+    if (patch->profiling) {
+        record = tcg_const_ptr(s, NULL);
+        patch->taken_record[k] = tcg_last_op(s);
+        tcg_gen_ld_i64(s, value, record, c->profile_taken);
+        tcg_gen_add_i64(s, value, value, penalty);
+        tcg_gen_st_i64(s, value, record, c->profile_taken);
+        tcg_temp_free_ptr(s, record);
+    }
+    tcg_temp_free_i64(s, value);
+    tcg_temp_free_i64(s, penalty);
 }
 
 /* Once the block is translated: its size and cost, and its profile record. A block
@@ -193,6 +204,8 @@ static void cosim_patch_clock(struct uc_struct *uc, uint64_t pc, uint32_t size,
     uint32_t cost[3] = {0, 0, 0}; /* cycles, instructions, taken-branch penalty */
     struct uc_cosim_clock *c = uc->cosim_clock;
     int unknown = c->block_cost(c->state, start, size, cost) != 0;
+    void *record = NULL;
+    int k;
     if (unknown) {
         cost[0] = cost[1] = cost[2] = 0;
     }
@@ -200,10 +213,16 @@ static void cosim_patch_clock(struct uc_struct *uc, uint64_t pc, uint32_t size,
     op[1]->args[1] = (TCGArg)unknown;
     op[2]->args[1] = (TCGArg)cost[1];
     op[3]->args[1] = (TCGArg)(start | (uint64_t)size << 32);
-    op[4]->args[1] = (TCGArg)((uint32_t)(start + size) | (uint64_t)cost[2] << 32);
-    op[5]->args[1] = (TCGArg)(int32_t)size;
-    op[6]->args[1] = (TCGArg)(int32_t)cost[0];
+    op[4]->args[1] = (TCGArg)(int32_t)size;
+    op[5]->args[1] = (TCGArg)(int32_t)cost[0];
     if (patch->profiling) {
-        op[7]->args[1] = (TCGArg)(uintptr_t)c->new_record(c->state, start, size);
+        record = c->new_record(c->state, start, size);
+        op[6]->args[1] = (TCGArg)(uintptr_t)record;
+    }
+    for (k = 0; k < patch->taken_exits; k++) {
+        patch->taken_penalty[k]->args[1] = (TCGArg)cost[2];
+        if (patch->profiling) {
+            patch->taken_record[k]->args[1] = (TCGArg)(uintptr_t)record;
+        }
     }
 }

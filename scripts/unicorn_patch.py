@@ -37,7 +37,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-PATCH_LEVEL = 9
+PATCH_LEVEL = 10
 
 _SLOW_PATH_EXIT = '''
 /* cosim: an exit requested during a slow-path access (an MMIO callback's emu_stop, an
@@ -183,12 +183,10 @@ struct uc_cosim_clock {
                  uint32_t charged_cycles);
     /* Profiling: a translated block's own record (never NULL). */
     void *(*new_record)(void *state, uint64_t address, uint32_t size);
-    /* stop_requested follows attention, block_size block_address, pending_penalty
-       fallthrough. */
-    uint32_t cycles, instructions, deadline, attention, stop_requested;
-    uint32_t block_address, fallthrough, pending_penalty;
+    /* stop_requested follows attention, block_size block_address. */
+    uint32_t cycles, instructions, deadline, attention, stop_requested, block_address;
     uint32_t profiling; /* nonzero: also count executions and taken-branch penalties */
-    uint32_t pending_profile, profile_executions, profile_taken;
+    uint32_t profile_executions, profile_taken;
 };
 
 """
@@ -246,6 +244,7 @@ def _inline_clock(source: Path) -> None:
     _replace_once(source / "include/uc_priv.h", "    bool skip_sync_pc_on_exit;\n};\n",
                   "    bool skip_sync_pc_on_exit;\n"
                   "    struct uc_cosim_clock *cosim_clock; /* cosim: NULL unless attached */\n"
+                  "    void *cosim_patch; /* cosim: the block being generated with the clock */\n"
                   "    void (*cosim_register_helper)(struct uc_struct *uc, void *func);\n};\n")
     _replace_once(source / "uc.c", "UNICORN_EXPORT\nuc_err uc_close(",
                   _CLOCK_API + "UNICORN_EXPORT\nuc_err uc_close(")
@@ -267,7 +266,8 @@ def _inline_clock(source: Path) -> None:
     _replace_once(translator, "void translator_loop(", _GEN_CLOCK + "void translator_loop(")
     _replace_once(translator, "    bool block_hook = false;\n",
                   "    bool block_hook = false;\n"
-                  "    struct cosim_clock_patch cosim_patch = {false, {NULL}};\n")
+                  "    struct cosim_clock_patch cosim_patch = {false, {NULL}, 0, {NULL}, {NULL}};\n"
+                  "    uc->cosim_patch = NULL; /* a translation that faulted left it */\n")
     block_hook_call = ("        gen_uc_tracecode(tcg_ctx, 0xf8f8f8f8, UC_HOOK_BLOCK_IDX, uc, "
                        "db->pc_first);\n    }\n")
     _replace_once(translator, block_hook_call,
@@ -275,12 +275,44 @@ def _inline_clock(source: Path) -> None:
                   "    if (uc->cosim_clock != NULL) {\n"
                   "        cosim_gen_clock(tcg_ctx, uc, db->pc_first, ops, db, cpu,\n"
                   "                        &cosim_patch);\n"
+                  "        uc->cosim_patch = &cosim_patch;\n"
                   "    }\n")
     _replace_once(translator, "    hooked_regions_check(uc, db->tb->pc, db->tb->size);\n",
                   "    hooked_regions_check(uc, db->tb->pc, db->tb->size);\n"
+                  "    uc->cosim_patch = NULL;\n"
                   "    if (cosim_patch.op[0] != NULL) {\n"
                   "        cosim_patch_clock(uc, db->tb->pc, db->tb->size, &cosim_patch);\n"
                   "    }\n")
+    _taken_exits(source / "qemu/target/arm/translate.c")
+
+
+_GOTO_TB = """static void gen_goto_tb(DisasContext *s, int n, target_ulong dest)
+{
+    TCGContext *tcg_ctx = s->uc->tcg_ctx;
+"""
+_TB_STOP_EXITS = """    gen_set_condexec(dc);
+    if (dc->base.is_jmp == DISAS_BX_EXCRET) {
+"""
+
+
+def _taken_exits(translate: Path) -> None:
+    """Change 4, the Arm translator's part: a block's final conditional branch charges
+    its taken penalty on the taken path; direct branches in gen_goto_tb (exit 0 while a
+    condition is pending), indirect ones (BX, POP/LDR to PC, exception return) at the
+    block's end against the new PC."""
+    _replace_once(translate, "static inline bool use_goto_tb(DisasContext *s, target_ulong dest)",
+                  "/* cosim: scripts/unicorn_inline_clock.c */\n"
+                  "void cosim_gen_taken_exit(struct uc_struct *uc, TCGv_i32 next_pc, "
+                  "uint32_t fallthrough);\n\n"
+                  "static inline bool use_goto_tb(DisasContext *s, target_ulong dest)")
+    _replace_once(translate, _GOTO_TB,
+                  _GOTO_TB + "    if (n == 0 && s->condjmp && dest != s->base.pc_next) {\n"
+                  "        cosim_gen_taken_exit(s->uc, NULL, 0);\n    }\n")
+    _replace_once(translate, _TB_STOP_EXITS,
+                  "    if (dc->condjmp && (dc->base.is_jmp == DISAS_JUMP\n"
+                  "                        || dc->base.is_jmp == DISAS_BX_EXCRET)) {\n"
+                  "        cosim_gen_taken_exit(uc, tcg_ctx->cpu_R[15], dc->base.pc_next);\n"
+                  "    }\n" + _TB_STOP_EXITS)
 
 
 def _arm_only(cmake_lists: Path) -> None:

@@ -98,7 +98,10 @@ def test_wfi_sleeps_to_the_next_tick_and_sleep_on_exit(run_firmware: RunFirmware
     assert run.result.instructions * 20 < run.result.cycles
 
 
-PARITY_PROGRAMS = ["tests/semantics", "tests/cycles", "tests/systick", "tests/wfi"]
+# branch_exits: every kind of conditional branch ending a block, taken and not taken,
+# where the inline clock charges the taken penalty in translated code.
+PARITY_PROGRAMS = ["tests/semantics", "tests/cycles", "tests/branch_exits", "tests/systick",
+                   "tests/wfi"]
 
 
 @pytest.mark.parametrize("program", PARITY_PROGRAMS)

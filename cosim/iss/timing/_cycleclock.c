@@ -482,9 +482,9 @@ typedef struct {
                  uint32_t charged_cycles);
     void *(*new_record)(void *state, uint64_t address, uint32_t size);
     uint32_t cycles, instructions, deadline, attention, stop_requested;
-    uint32_t block_address, fallthrough, pending_penalty; /* block_size follows address */
+    uint32_t block_address; /* block_size follows it */
     uint32_t profiling; /* nonzero: count executions and taken penalties too */
-    uint32_t pending_profile, profile_executions, profile_taken;
+    uint32_t profile_executions, profile_taken;
 } inline_clock;
 
 typedef int (*set_clock_fn)(void *uc, const inline_clock *clock);
@@ -503,20 +503,18 @@ static int block_cost(void *state, uint64_t address, uint32_t size, uint32_t *ou
     return 0;
 }
 
-/* Translated code's slow call. It added its constant cost and the pending penalty to the
-   cycles before it branched here, and while profiling the penalty to its owner's record;
-   take them back (the penalty follows from the rest of the state, untouched), then run
-   cc_block_hook's slow path. */
+/* Translated code's slow call. It added its constant cost to the cycles before it
+   branched here: take that back, then run cc_block_hook's slow path. The inline clock
+   charges a taken branch's penalty on the taken path itself, so nothing is ever pending
+   while it runs: the penalty the slow path leaves pending for a block it commits would be
+   charged twice. */
 static void inline_slow(void *uc, uint64_t address, uint32_t size, void *state,
                         uint32_t charged_cycles)
 {
     clock_state *s = (clock_state *)state;
-    uint32_t pc = (uint32_t)address;
-    uint64_t penalty = pc != s->fallthrough_address ? s->pending_penalty : 0;
-    s->cycles -= penalty + charged_cycles;
-    if (s->profile) /* counting translations (attached only while profiling) counted it */
-        s->pending_profile->taken_penalty_cycles -= penalty;
-    block_hook_slow(uc, pc, size, s);
+    s->cycles -= charged_cycles;
+    block_hook_slow(uc, (uint32_t)address, size, s);
+    s->pending_penalty = 0;
 }
 
 /* A record for a block being translated while profiling; never NULL. Out of memory, such
@@ -562,10 +560,7 @@ int cc_inline_attach(void *uc, clock_state *s, void *set_clock, int profiling)
         .attention = offsetof(clock_state, attention),
         .stop_requested = offsetof(clock_state, stop_requested),
         .block_address = offsetof(clock_state, block_address),
-        .fallthrough = offsetof(clock_state, fallthrough_address),
-        .pending_penalty = offsetof(clock_state, pending_penalty),
         .profiling = profiling != 0,
-        .pending_profile = offsetof(clock_state, pending_profile),
         .profile_executions = offsetof(block_profile, executions),
         .profile_taken = offsetof(block_profile, taken_penalty_cycles),
     };
@@ -576,9 +571,6 @@ int cc_inline_attach(void *uc, clock_state *s, void *set_clock, int profiling)
                    "block_size must follow block_address");
     _Static_assert(offsetof(clock_state, stop_requested) == offsetof(clock_state, attention) + 4,
                    "stop_requested must follow attention (one load tests both)");
-    _Static_assert(offsetof(clock_state, pending_penalty)
-                   == offsetof(clock_state, fallthrough_address) + 4,
-                   "pending_penalty must follow fallthrough_address");
     _Static_assert(offsetof(block_record, counts) == 0,
                    "a record starts with its block_profile");
     /* The first chunk holds the record new_record hands out when memory runs out. */

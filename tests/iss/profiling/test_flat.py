@@ -115,6 +115,30 @@ def test_native_and_python_clocks_give_identical_profiles(
             == _control_loop(elf, "python", 0.003).flat_profile())
 
 
+@pytest.mark.parametrize("inline", ["1", "0"], ids=["inline-clock", "block-hook"])
+def test_taken_branch_penalties_profiled_alike(
+        firmware: Callable[[str, str], Path], monkeypatch: pytest.MonkeyPatch,
+        inline: str) -> None:
+    # Each conditional branch ending a block, in thread and handler mode: the inline clock
+    # counts its taken penalty on the branch's taken path, into the block's own record.
+    from cosim.iss.timing.clock import INLINE_CLOCK_ENV_VAR
+
+    monkeypatch.setenv(INLINE_CLOCK_ENV_VAR, inline)
+    elf = ElfImage.load(firmware("generic-m3", "tests/branch_exits"))
+    profiles = []
+    for clock_kind in ("native", "python"):
+        cpu = Cpu(load_board("generic-m3"), elf, console=lambda _text: None,
+                  clock_kind=clock_kind)
+        profiler = Profiler(cpu)
+        profiler.enable()
+        assert cpu.run(until_cycles=1_000_000).exit_code == 0
+        profiles.append((_assert_adds_up(profiler), profiler.annotate("be_thread"),
+                         profiler.annotate("SVC_Handler")))
+        if clock_kind == "native" and cpu.clock.inline != (inline == "1"):
+            pytest.skip("this Unicorn build has no inline clock (scripts/build_unicorn.py)")
+    assert profiles[0] == profiles[1]
+
+
 def test_deterministic(profile_target: Callable[..., ProfiledRun]) -> None:
     first, second = profile_target(), profile_target()
     assert first.profiler.flat_profile() == second.profiler.flat_profile()
