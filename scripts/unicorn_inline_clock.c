@@ -9,7 +9,8 @@
    exit (the Arm translator calls cosim_gen_taken_exit there), so no block pays at its
    start for asking whether the branch before it was taken. While cosim profiles, each
    translation also counts its executions, and its taken penalties, in a record of its
-   own. cosim drops the translation of a block whose cost changes. */
+   own. cosim drops the translation of a block whose cost changes. The clock's state
+   lives inside the CPU (uc_cosim_clock_memory): the code addresses it from env. */
 
 /* Taken exits one block can have (the Arm translator emits at most one). */
 #define COSIM_TAKEN_EXITS 2
@@ -21,44 +22,56 @@
 struct cosim_clock_patch {
     bool profiling;
     TCGOp *op[7];
+    /* The slow call sits after the block's code, out of the way: it branches back. */
+    TCGLabel *slow, *done;
     int taken_exits;
     TCGOp *taken_penalty[COSIM_TAKEN_EXITS];
     TCGOp *taken_record[COSIM_TAKEN_EXITS];
 };
 
-static void cosim_gen_add_patched(TCGContext *s, TCGv_ptr base, uint32_t offset, TCGOp **op)
+/* The clock's state lives inside the CPU (uc_cosim_clock_memory), so translated code
+   reaches its fields from the env register, with no pointer to load: the displacement
+   of a field at offset. */
+static intptr_t cosim_field(struct uc_struct *uc, uint32_t offset)
+{
+    return (char *)uc->cosim_clock->state + offset - (char *)uc->cpu->env_ptr;
+}
+
+/* Add a 64-bit constant, patched in later (*op), to the clock's field at offset. */
+static void cosim_gen_add_patched(TCGContext *s, struct uc_struct *uc, uint32_t offset,
+                                  TCGOp **op)
 {
     TCGv_i64 value = tcg_temp_new_i64(s);
     TCGv_i64 k = tcg_const_i64(s, 0);
     *op = tcg_last_op(s);
-    tcg_gen_ld_i64(s, value, base, offset);
+    tcg_gen_ld_i64(s, value, s->cpu_env, cosim_field(uc, offset));
     tcg_gen_add_i64(s, value, value, k);
-    tcg_gen_st_i64(s, value, base, offset);
+    tcg_gen_st_i64(s, value, s->cpu_env, cosim_field(uc, offset));
     tcg_temp_free_i64(s, k);
     tcg_temp_free_i64(s, value);
 }
 
-/* Store a 64-bit constant, patched in later (*op), at offset of base. */
-static void cosim_gen_store_patched(TCGContext *s, TCGv_ptr base, uint32_t offset, TCGOp **op)
+/* Store a 64-bit constant, patched in later (*op), in the clock's field at offset. */
+static void cosim_gen_store_patched(TCGContext *s, struct uc_struct *uc, uint32_t offset,
+                                    TCGOp **op)
 {
     TCGv_i64 k = tcg_const_i64(s, 0);
     *op = tcg_last_op(s);
-    tcg_gen_st_i64(s, k, base, offset);
+    tcg_gen_st_i64(s, k, s->cpu_env, cosim_field(uc, offset));
     tcg_temp_free_i64(s, k);
 }
 
-/* Profiling, once committed: an execution to this block's record. */
-static void cosim_gen_count_execution(TCGContext *s, struct uc_cosim_clock *c,
-                                      TCGOp **record_op)
+/* Add value to the 64-bit field at offset of a profile record, patched in later (*op). */
+static void cosim_gen_count(TCGContext *s, uint32_t offset, TCGv_i64 value, TCGOp **op)
 {
-    TCGv_i64 value = tcg_temp_new_i64(s);
-    TCGv_ptr mine = tcg_const_ptr(s, NULL);
-    *record_op = tcg_last_op(s);
-    tcg_gen_ld_i64(s, value, mine, c->profile_executions);
-    tcg_gen_addi_i64(s, value, value, 1);
-    tcg_gen_st_i64(s, value, mine, c->profile_executions);
-    tcg_temp_free_ptr(s, mine);
-    tcg_temp_free_i64(s, value);
+    TCGv_i64 count = tcg_temp_new_i64(s);
+    TCGv_ptr record = tcg_const_ptr(s, NULL);
+    *op = tcg_last_op(s);
+    tcg_gen_ld_i64(s, count, record, offset);
+    tcg_gen_add_i64(s, count, count, value);
+    tcg_gen_st_i64(s, count, record, offset);
+    tcg_temp_free_ptr(s, record);
+    tcg_temp_free_i64(s, count);
 }
 
 /* The call to cosim's slow path (uc, pc, size, state, cycles charged before it); the
@@ -90,60 +103,64 @@ static void cosim_gen_slow_call(TCGContext *s, struct uc_struct *uc, uint64_t pc
     tcg_temp_free_ptr(s, tuc);
 }
 
-static void cosim_gen_clock(TCGContext *s, struct uc_struct *uc, uint64_t pc,
-                            const TranslatorOps *ops, DisasContextBase *db, CPUState *cpu,
+static void cosim_gen_clock(TCGContext *s, struct uc_struct *uc,
                             struct cosim_clock_patch *patch)
 {
     struct uc_cosim_clock *c = uc->cosim_clock;
     TCGOp **op = patch->op;
-    TCGLabel *slow = gen_new_label(s);
-    TCGLabel *done = gen_new_label(s);
-    TCGv_ptr state = tcg_const_ptr(s, c->state);
+    TCGLabel *slow = patch->slow = gen_new_label(s);
     TCGv_i64 cycles = tcg_temp_new_i64(s);
-    TCGv_i64 flags = tcg_temp_new_i64(s);
     TCGv_i64 w = tcg_temp_new_i64(s);
     TCGv_i64 k64;
 
     patch->profiling = c->profiling != 0;
-    tcg_gen_ld_i64(s, cycles, state, c->cycles);
+    tcg_gen_ld_i64(s, cycles, s->cpu_env, cosim_field(uc, c->cycles));
     k64 = tcg_const_i64(s, 0);
     op[0] = tcg_last_op(s);
     tcg_gen_add_i64(s, cycles, cycles, k64);
     tcg_temp_free_i64(s, k64);
-    tcg_gen_st_i64(s, cycles, state, c->cycles);
+    tcg_gen_st_i64(s, cycles, s->cpu_env, cosim_field(uc, c->cycles));
     /* Two branches to the slow call, cheaper than joining their conditions: a deadline
        inside the block, then attention or a stop request (side by side: one load tests
-       both) or no cost known. Each branch ends a TCG basic block: state again after it. */
-    tcg_gen_ld_i64(s, w, state, c->deadline);
+       both) or no cost known. */
+    tcg_gen_ld_i64(s, w, s->cpu_env, cosim_field(uc, c->deadline));
     tcg_gen_brcond_i64(s, TCG_COND_GTU, cycles, w, slow);
-    tcg_temp_free_ptr(s, state);
-    state = tcg_const_ptr(s, c->state);
-    tcg_gen_ld_i64(s, flags, state, c->attention);
+    tcg_gen_ld_i64(s, w, s->cpu_env, cosim_field(uc, c->attention));
     k64 = tcg_const_i64(s, 0);
     op[1] = tcg_last_op(s);
-    tcg_gen_or_i64(s, flags, flags, k64);
+    tcg_gen_or_i64(s, w, w, k64);
     tcg_temp_free_i64(s, k64);
-    tcg_gen_brcondi_i64(s, TCG_COND_NE, flags, 0, slow);
-    tcg_temp_free_ptr(s, state);
+    tcg_gen_brcondi_i64(s, TCG_COND_NE, w, 0, slow);
 
-    /* Commit: a new TCG basic block; only constants and the state from here on. */
-    state = tcg_const_ptr(s, c->state);
-    cosim_gen_add_patched(s, state, c->instructions, &op[2]);
-    cosim_gen_store_patched(s, state, c->block_address, &op[3]);
+    /* Commit. */
+    cosim_gen_add_patched(s, uc, c->instructions, &op[2]);
+    cosim_gen_store_patched(s, uc, c->block_address, &op[3]);
     if (patch->profiling) {
-        cosim_gen_count_execution(s, c, &op[6]);
+        k64 = tcg_const_i64(s, 1);
+        cosim_gen_count(s, c->profile_executions, k64, &op[6]);
+        tcg_temp_free_i64(s, k64);
     }
-    tcg_temp_free_ptr(s, state);
-    tcg_gen_br(s, done);
-
-    gen_set_label(s, slow);
-    ops->pc_sync(db, cpu); /* the hook may stop the CPU here */
-    cosim_gen_slow_call(s, uc, pc, &op[4], &op[5]);
-    gen_set_label(s, done);
+    patch->done = gen_new_label(s);
+    gen_set_label(s, patch->done);
 
     tcg_temp_free_i64(s, w);
-    tcg_temp_free_i64(s, flags);
     tcg_temp_free_i64(s, cycles);
+}
+
+/* After the block's last exit: the slow call, which returns to the block's start (where
+   Unicorn's exit check follows it: the hook may stop the CPU). The PC it syncs is the
+   block's first. */
+static void cosim_gen_slow_path(TCGContext *s, struct uc_struct *uc,
+                                const TranslatorOps *ops, DisasContextBase *db,
+                                CPUState *cpu, struct cosim_clock_patch *patch)
+{
+    uint64_t pc_next = db->pc_next;
+    gen_set_label(s, patch->slow);
+    db->pc_next = db->pc_first;
+    ops->pc_sync(db, cpu);
+    db->pc_next = pc_next;
+    cosim_gen_slow_call(s, uc, db->pc_first, &patch->op[4], &patch->op[5]);
+    tcg_gen_br(s, patch->done);
 }
 
 /* Called by the Arm translator on the path where a block's final conditional branch is
@@ -156,8 +173,7 @@ void cosim_gen_taken_exit(struct uc_struct *uc, TCGv_i32 next_pc, uint32_t fallt
     struct cosim_clock_patch *patch = uc->cosim_patch;
     struct uc_cosim_clock *c = uc->cosim_clock;
     TCGContext *s = uc->tcg_ctx;
-    TCGv_ptr state, record;
-    TCGv_i64 penalty, value;
+    TCGv_i64 penalty, cycles;
     int k;
 
     if (patch == NULL || patch->op[0] == NULL || patch->taken_exits == COSIM_TAKEN_EXITS) {
@@ -176,21 +192,14 @@ void cosim_gen_taken_exit(struct uc_struct *uc, TCGv_i32 next_pc, uint32_t fallt
         tcg_temp_free_i64(s, here);
         tcg_temp_free_i64(s, next);
     }
-    value = tcg_temp_new_i64(s);
-    state = tcg_const_ptr(s, c->state);
-    tcg_gen_ld_i64(s, value, state, c->cycles);
-    tcg_gen_add_i64(s, value, value, penalty);
-    tcg_gen_st_i64(s, value, state, c->cycles);
-    tcg_temp_free_ptr(s, state);
+    cycles = tcg_temp_new_i64(s);
+    tcg_gen_ld_i64(s, cycles, s->cpu_env, cosim_field(uc, c->cycles));
+    tcg_gen_add_i64(s, cycles, cycles, penalty);
+    tcg_gen_st_i64(s, cycles, s->cpu_env, cosim_field(uc, c->cycles));
+    tcg_temp_free_i64(s, cycles);
     if (patch->profiling) {
-        record = tcg_const_ptr(s, NULL);
-        patch->taken_record[k] = tcg_last_op(s);
-        tcg_gen_ld_i64(s, value, record, c->profile_taken);
-        tcg_gen_add_i64(s, value, value, penalty);
-        tcg_gen_st_i64(s, value, record, c->profile_taken);
-        tcg_temp_free_ptr(s, record);
+        cosim_gen_count(s, c->profile_taken, penalty, &patch->taken_record[k]);
     }
-    tcg_temp_free_i64(s, value);
     tcg_temp_free_i64(s, penalty);
 }
 

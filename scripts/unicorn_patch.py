@@ -20,7 +20,9 @@ translated code does neither. The changes:
    something asks for attention. The block's cost, instruction count and taken-branch
    penalty are constants in its translated code, asked of cosim once the block is
    translated (cosim drops a translation whose cost changes); while profiling, each
-   translation also counts itself in a record of its own. The generator is in
+   translation also counts itself in a record of its own. The clock's state lives in
+   memory inside the CPU (``uc_cosim_clock_memory``), where translated code reaches it
+   from the env register. The generator is in
    scripts/unicorn_inline_clock.c. The stock way, a block hook called from every block,
    costs about as much as the block itself on short blocks. The state and record layouts
    arrive as byte offsets (``struct uc_cosim_clock``), filled in by ``cc_inline_attach``
@@ -37,7 +39,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-PATCH_LEVEL = 10
+PATCH_LEVEL = 12
 
 _SLOW_PATH_EXIT = '''
 /* cosim: an exit requested during a slow-path access (an MMIO callback's emu_stop, an
@@ -201,6 +203,13 @@ uc_err uc_cosim_set_clock(uc_engine *uc, const struct uc_cosim_clock *clock)
     free(uc->cosim_clock);
     uc->cosim_clock = NULL;
     if (clock != NULL) {
+        /* Translated code reaches the state from the env register (a 32-bit
+           displacement): it must lie in uc_cosim_clock_memory or as near. */
+        intptr_t reach = (char *)clock->state - (char *)uc->cpu->env_ptr;
+        if (reach != (int32_t)reach || reach + 4096 != (int32_t)(reach + 4096)) {
+            restore_jit_state(uc);
+            return UC_ERR_ARG;
+        }
         struct uc_cosim_clock *copy = malloc(sizeof(*copy));
         if (copy == NULL) {
             restore_jit_state(uc);
@@ -216,6 +225,26 @@ uc_err uc_cosim_set_clock(uc_engine *uc, const struct uc_cosim_clock *clock)
 }
 
 """
+
+_CLOCK_MEMORY = """\
+/* cosim: memory inside the CPU for the inline clock's state, on a 64-byte line, so that
+   translated code reaches it from the env register with no pointer to load. It lives as
+   long as the engine and is never reset. */
+UNICORN_EXPORT
+uc_err uc_cosim_clock_memory(uc_engine *uc, void **memory, uint32_t *size_bytes)
+{
+    UC_INIT(uc);
+    uintptr_t start = (uintptr_t)uc->cpu->cosim_clock_memory;
+    uintptr_t line = (start + 63) & ~(uintptr_t)63;
+    *memory = (void *)line;
+    *size_bytes = (uint32_t)(sizeof(uc->cpu->cosim_clock_memory) - (line - start));
+    restore_jit_state(uc);
+    return UC_ERR_OK;
+}
+
+"""
+
+_CPU_STATE_END = "    volatile sig_atomic_t tcg_exit_req;\n};\n"
 
 _REGISTER_HELPER = """\
 /* cosim: make the inline clock's slow call known to TCG, as the inline hooks are. */
@@ -247,7 +276,11 @@ def _inline_clock(source: Path) -> None:
                   "    void *cosim_patch; /* cosim: the block being generated with the clock */\n"
                   "    void (*cosim_register_helper)(struct uc_struct *uc, void *func);\n};\n")
     _replace_once(source / "uc.c", "UNICORN_EXPORT\nuc_err uc_close(",
-                  _CLOCK_API + "UNICORN_EXPORT\nuc_err uc_close(")
+                  _CLOCK_API + _CLOCK_MEMORY + "UNICORN_EXPORT\nuc_err uc_close(")
+    _replace_once(source / "qemu/include/hw/core/cpu.h", _CPU_STATE_END,
+                  "    volatile sig_atomic_t tcg_exit_req;\n"
+                  "    /* cosim: the inline cycle clock's state (uc_cosim_clock_memory) */\n"
+                  "    uint8_t cosim_clock_memory[320];\n};\n")
     _replace_once(source / "uc.c", "uc_err uc_close(uc_engine *uc)\n{\n    int i;\n"
                   "    MemoryRegion *mr;\n",
                   "uc_err uc_close(uc_engine *uc)\n{\n    int i;\n    MemoryRegion *mr;\n\n"
@@ -266,16 +299,20 @@ def _inline_clock(source: Path) -> None:
     _replace_once(translator, "void translator_loop(", _GEN_CLOCK + "void translator_loop(")
     _replace_once(translator, "    bool block_hook = false;\n",
                   "    bool block_hook = false;\n"
-                  "    struct cosim_clock_patch cosim_patch = {false, {NULL}, 0, {NULL}, {NULL}};\n"
+                  "    struct cosim_clock_patch cosim_patch = {0};\n"
                   "    uc->cosim_patch = NULL; /* a translation that faulted left it */\n")
     block_hook_call = ("        gen_uc_tracecode(tcg_ctx, 0xf8f8f8f8, UC_HOOK_BLOCK_IDX, uc, "
                        "db->pc_first);\n    }\n")
     _replace_once(translator, block_hook_call,
                   block_hook_call +
                   "    if (uc->cosim_clock != NULL) {\n"
-                  "        cosim_gen_clock(tcg_ctx, uc, db->pc_first, ops, db, cpu,\n"
-                  "                        &cosim_patch);\n"
+                  "        cosim_gen_clock(tcg_ctx, uc, &cosim_patch);\n"
                   "        uc->cosim_patch = &cosim_patch;\n"
+                  "    }\n")
+    _replace_once(translator, "    gen_tb_end(tcg_ctx, db->tb, db->num_insns - bp_insn);\n",
+                  "    gen_tb_end(tcg_ctx, db->tb, db->num_insns - bp_insn);\n"
+                  "    if (cosim_patch.op[0] != NULL) {\n"
+                  "        cosim_gen_slow_path(tcg_ctx, uc, ops, db, cpu, &cosim_patch);\n"
                   "    }\n")
     _replace_once(translator, "    hooked_regions_check(uc, db->tb->pc, db->tb->size);\n",
                   "    hooked_regions_check(uc, db->tb->pc, db->tb->size);\n"

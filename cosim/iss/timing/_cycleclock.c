@@ -22,9 +22,13 @@
  * translated code runs cc_block_hook's fast path itself, with the block's cost as a
  * constant in its code (asked through block_cost when it is translated; the caller drops
  * the translation when cc_store changes a cost, and all of them on cc_flush), and calls
- * inline_slow for everything else. Attached with profiling on, each translation counts
- * its executions in a block_record of its own (new_record; records never move), and
- * cc_profile_fold adds the records into the profile array before anyone reads it.
+ * inline_slow for everything else. A block ending in a conditional branch charges the
+ * taken penalty on its taken path, so pending_penalty stays 0 in inline mode. The state
+ * then lives in memory Unicorn keeps inside the CPU (uc_cosim_clock_memory), which the
+ * code reaches from its env register. Attached with profiling on, each translation
+ * counts its executions and taken penalties in a block_record of its own (new_record;
+ * records never move), and cc_profile_fold adds the records into the profile array
+ * before anyone reads it.
  */
 #include <stdint.h>
 #include <stdlib.h>

@@ -43,7 +43,7 @@ from cosim.iss.unicorn_calls import (
 
 CLOCK_ENV_VAR = "COSIM_CLOCK"
 INLINE_CLOCK_ENV_VAR = "COSIM_INLINE_CLOCK"
-_INLINE_CLOCK_PATCH_LEVEL = 10
+_INLINE_CLOCK_PATCH_LEVEL = 11
 _NO_DEADLINE = (1 << 64) - 1
 
 
@@ -95,6 +95,24 @@ def _line_aligned_state() -> ClockState:
     touches share one line (``from_buffer`` keeps the buffer alive)."""
     buffer = (ctypes.c_char * (ctypes.sizeof(ClockState) + _CACHE_LINE_BYTES))()
     return ClockState.from_buffer(buffer, -ctypes.addressof(buffer) % _CACHE_LINE_BYTES)
+
+
+def _state_inside_cpu(uc: Uc) -> ClockState | None:
+    """A zeroed ClockState in the memory the rebuilt Unicorn keeps for it inside the CPU,
+    on a cache line, where translated code reaches it from the env register (the inline
+    clock needs that); None when this build has none. The memory lives as long as the
+    engine, which the state keeps alive."""
+    if unicorn_patch_level() < _INLINE_CLOCK_PATCH_LEVEL:
+        return None
+    memory, size_bytes = ctypes.c_void_p(), ctypes.c_uint32()
+    status = uclib.uc_cosim_clock_memory(engine_handle(uc), ctypes.byref(memory),
+                                         ctypes.byref(size_bytes))
+    if status != 0 or memory.value is None or size_bytes.value < ctypes.sizeof(ClockState):
+        return None
+    ctypes.memset(memory.value, 0, ctypes.sizeof(ClockState))
+    state = ClockState.from_address(memory.value)
+    state.__dict__["engine"] = uc
+    return state
 
 
 class _BlockEntry(ctypes.Structure):
@@ -181,7 +199,9 @@ class CycleClock:
     def __init__(self, uc: Uc, costs: BlockCostCache, kind: str | None = None) -> None:
         self._uc = uc
         self.costs = costs
-        self.state = _line_aligned_state()
+        inside_cpu = _state_inside_cpu(uc)
+        self._state_inside_cpu = inside_cpu is not None
+        self.state = inside_cpu if inside_cpu is not None else _line_aligned_state()
         self.state.deadline_cycles = _NO_DEADLINE
         self._stop_flags = 0  # mirrors state.stop_flags, which only set_stop_flags writes
         requested = requested_clock_kind(kind)
@@ -222,8 +242,7 @@ class CycleClock:
         """Switch to the inline clock (counting blocks when ``profiling``) where the
         Unicorn build offers it; whether it did. Drops all translated code."""
         assert self._library is not None
-        if (os.environ.get(INLINE_CLOCK_ENV_VAR, "1") == "0"
-                or unicorn_patch_level() < _INLINE_CLOCK_PATCH_LEVEL):
+        if os.environ.get(INLINE_CLOCK_ENV_VAR, "1") == "0" or not self._state_inside_cpu:
             return False
         status = self._library.cc_inline_attach(
             engine_handle(self._uc), ctypes.byref(self.state),
