@@ -11,14 +11,7 @@
     .syntax unified
     .thumb
 
-    .macro FUNC name
-    .section .text.\name, "ax", %progbits
-    .balign 4
-    .global \name
-    .type \name, %function
-    .thumb_func
-\name:
-    .endm
+#include "cosim_asm.h"
 
 /* uint32_t be_thread(uint32_t rounds): a checksum of what ran, 7 per round. */
 FUNC be_thread

@@ -7,14 +7,7 @@
 
     .equ DWT_CYCCNT, 0xE0001004
 
-    .macro FUNC name
-    .section .text.\name, "ax", %progbits
-    .balign 4
-    .global \name
-    .type \name, %function
-    .thumb_func
-\name:
-    .endm
+#include "cosim_asm.h"
 
 /*
  * Tail-chaining: IRQ4 and IRQ5 have the same priority and are pended together, so
