@@ -31,6 +31,7 @@ from typing import Any, cast
 from unicorn import UC_HOOK_BLOCK, Uc
 from unicorn.unicorn_py3.unicorn import uclib
 
+from cosim.iss.timing.cost_cache import BlockCostCache
 from cosim.iss.timing.cost_model import BlockCost, BlockFlags, CostModel
 from cosim.iss.timing.execution_counts import ExecutionCounts
 from cosim.iss.unicorn_calls import (
@@ -140,37 +141,6 @@ class _BlockProfile(ctypes.Structure):
 _MISS_CALLBACK = ctypes.CFUNCTYPE(
     ctypes.c_int, ctypes.c_uint32, ctypes.c_uint32, ctypes.POINTER(ctypes.c_uint32)
 )
-
-
-class BlockCostCache:
-    """Block costs by ``(address, size_bytes)``, read from the CPU's memory on first use."""
-
-    def __init__(self, uc: Uc, model: CostModel) -> None:
-        self._uc = uc
-        self._model = model
-        self._costs: dict[tuple[int, int], BlockCost] = {}
-
-    def get(self, address: int, size_bytes: int) -> BlockCost:
-        """The cost of the block of ``size_bytes`` at ``address``."""
-        key = (address, size_bytes)
-        cost = self._costs.get(key)
-        if cost is None:
-            code = bytes(self._uc.mem_read(address, size_bytes))
-            cost = self._model.block_cost(address, code)
-            self._costs[key] = cost
-        return cost
-
-    def peek(self, address: int, size_bytes: int) -> BlockCost | None:
-        """The cached cost of that block, without computing it."""
-        return self._costs.get((address, size_bytes))
-
-    def seed(self, cost: BlockCost) -> None:
-        """Use ``cost`` for its ``(address, size)`` from now on."""
-        self._costs[(cost.address, cost.size_bytes)] = cost
-
-    def clear(self) -> None:
-        """Forget all costs (code changed)."""
-        self._costs.clear()
 
 
 def requested_clock_kind(kind: str | None) -> str:
