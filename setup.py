@@ -53,5 +53,12 @@ setup(
             extra_compile_args=["-O3", "-std=c99"],
             optional=True,  # without a compiler every exception return stays in Python
         ),
+        Extension(
+            "cosim.iss._wake",
+            sources=["cosim/iss/_wake.c"],
+            depends=["cosim/iss/_fastreturn.h"],
+            extra_compile_args=["-O3", "-std=c99"],
+            optional=True,  # without a compiler every wake from WFI stays in Python
+        ),
     ]
 )

@@ -71,8 +71,11 @@ def control_loop_real_time_factor() -> tuple[float, float, str]:
     if sim.fastio is not None:
         served, passed = sim.fastio.counts()
         returns = sim.cpu.fast_return.served() if sim.cpu.fast_return is not None else 0
+        wakes = sim.cpu.wake.wakes() if sim.cpu.wake is not None else 0
+        wake = (f"{wakes} of 10000 wakes native" if sim.cpu.wake is not None else
+                "native wake off (COSIM_NATIVE_WAKE=0, or not built)")
         native = (f"native fast path: {served} of {served + passed} accesses on its pages, "
-                  f"{returns} exception returns")
+                  f"{returns} exception returns, {wake}")
     return result.sim_time_s / wall_s, wall_s / 10_000 * 1e6, native
 
 
@@ -93,7 +96,7 @@ def main() -> int:
     print(f"cycle clock: {cpu.clock.kind}")
     factor, step_us, native = control_loop_real_time_factor()
     print(f"10 kHz control loop, 4 accesses/step, RLC plant: {factor:6.2f}x real time "
-          f"({step_us:.0f} µs per step)   target >= 10x")
+          f"({step_us:.1f} µs per step)   target >= 10x")
     print(f"  {native}")
     return 0
 

@@ -8,54 +8,18 @@
  * _frames.c's fr_return, charge the return's cycles. The exception leaving the active
  * list waits in ``returned`` until Python applies it (before any Python code that could
  * look, and after the run), with the cycle count an exception observer would have read
- * then. Everything else calls the Python hook as before.
+ * then (the record and its log are in _fastreturn.h, shared with the native wake).
+ * Everything else calls the Python hook as before.
  */
 #include <stddef.h>
 #include <stdint.h>
 
-typedef int (*reg_read_fn)(void *uc, int regid, void *value);
-typedef int (*fr_return_fn)(void *uc, const void *config, uint32_t exc_return,
-                            uint32_t *frame_out);
-typedef void (*python_hook_fn)(void *uc, uint32_t number, void *user);
+#include "_fastreturn.h"
 
-#define FAST_MAX_RETURNED 16
 #define EXC_RETURN_BASE 0xFFFFFFE0u
 #define INTNO_SVC 2u
 #define INTNO_BKPT 7u
 #define INTNO_EXCEPTION_EXIT 8u
-
-/* The cycle clock's block_profile (_cycleclock.c). */
-typedef struct {
-    uint64_t executions;
-    uint64_t taken_penalty_cycles;
-} profile_counts;
-
-/* Mirrored field for field by FastReturnState in fast_return.py. */
-typedef struct {
-    void *uc;
-    reg_read_fn reg_read;
-    fr_return_fn fr_return;
-    const void *frame_config;
-    python_hook_fn python;
-    uint64_t *clock_cycles;
-    uint32_t *pending_penalty, *fallthrough_address, *stop_flags;
-    int32_t pc_id, xpsr_id;
-    uint32_t enabled;          /* Python: this run may return natively */
-    uint32_t nothing_pending;  /* cleared by every pend */
-    uint32_t active_count;     /* len(active) as Python last knew it, minus our returns */
-    uint32_t return_cycles;
-    uint32_t valid_count;
-    uint32_t valid_returns[8];
-    uint32_t returned_count;
-    uint32_t returned[FAST_MAX_RETURNED];
-    uint32_t frame_out, reserved;
-    uint64_t served;
-    /* the cycle count an exception observer would have seen at each return */
-    uint64_t returned_cycles[FAST_MAX_RETURNED];
-    profile_counts **pending_profile; /* the clock's: whose record a penalty goes to */
-    uint32_t profiling;               /* Python: the clock counts blocks */
-    uint32_t reserved2;
-} fast_return;
 
 uint64_t fast_return_sizeof(void) { return sizeof(fast_return); }
 

@@ -19,9 +19,6 @@ from unicorn import (
     UC_HOOK_MEM_READ_UNMAPPED,
     UC_HOOK_MEM_WRITE_PROT,
     UC_HOOK_MEM_WRITE_UNMAPPED,
-    UC_MEM_FETCH_UNMAPPED,
-    UC_MEM_WRITE_PROT,
-    UC_MEM_WRITE_UNMAPPED,
     UC_MODE_THUMB,
     Uc,
     UcError,
@@ -30,44 +27,40 @@ from unicorn import arm_const as arm
 
 from cosim.iss.board import Board
 from cosim.iss.bus import PAGE_BYTES, MmioDevice, PeripheralBus
-from cosim.iss.cpu_inspection import FirmwareInspection
+from cosim.iss.cpu_stops import CpuStops
 from cosim.iss.debug_hooks import DebugHooks, WatchHit
 from cosim.iss.elf import ElfImage
 from cosim.iss.exception_engine import (
     ExceptionCosts,
     ExceptionEngine,
-    InvalidExcReturn,
     StackingError,
-    is_exc_return,
 )
 from cosim.iss.fast_return import fast_return_for
-from cosim.iss.faults import CpuFault, FaultInfo, FaultKind
+from cosim.iss.faults import FaultInfo, FaultKind
 from cosim.iss.memory_map import MemoryMap
 from cosim.iss.mmio_access import MmioAccesses
+from cosim.iss.native_wake import NativeWake, native_wake_for
 from cosim.iss.raw_callbacks import NativePages, RawCallbacks
 from cosim.iss.register_batch import CoreRegister, RegisterBatch
 from cosim.iss.run_outcome import Pause, Replay, RunResult, StopKind
 from cosim.iss.scheduler import CycleScheduler
-from cosim.iss.semihosting import SEMIHOSTING_BKPT_IMMEDIATE, Semihosting
-from cosim.iss.system.exception_state import Exc
-from cosim.iss.system.scb import HFSR_FORCED
+from cosim.iss.semihosting import Semihosting
 from cosim.iss.system.scs import SystemControlSpace
 from cosim.iss.timing.clock import CycleClock, StopReason, clock_for, requested_clock_kind
 from cosim.iss.timing.cost_model import BlockCost, BlockFlags, CostModel, core_timing
-from cosim.iss.wfi import WFE, executed_wfi
+from cosim.iss.wfi import executed_wfi
 
 UNICORN_CPU_MODELS = {  # board core -> Unicorn CPU model (never UC_MODE_MCLASS)
     "cortex-m0": arm.UC_CPU_ARM_CORTEX_M0,
     "cortex-m3": arm.UC_CPU_ARM_CORTEX_M3,
     "cortex-m4f": arm.UC_CPU_ARM_CORTEX_M4,
 }
-_HINTS_AS_NOPS = (0xBF10, 0xBF40)  # YIELD, SEV: come as invalid instructions
 REGISTER_NAMES = (*(f"r{i}" for i in range(13)), "sp", "lr", "pc", "xpsr")
 _REGISTER_IDS = (*(arm.UC_ARM_REG_R0 + i for i in range(13)), arm.UC_ARM_REG_SP,
                  arm.UC_ARM_REG_LR, arm.UC_ARM_REG_PC, arm.UC_ARM_REG_XPSR)
 
 
-class Cpu(FirmwareInspection):
+class Cpu(CpuStops):
     """A Cortex-M core of ``board`` running ``image``.
 
     ``console`` receives semihosting output. ``clock_kind`` picks the cycle clock: auto
@@ -115,6 +108,7 @@ class Cpu(FirmwareInspection):
         self._pc = CoreRegister(self.uc, arm.UC_ARM_REG_PC)
         self.mmio = MmioAccesses(self.uc, self.bus, self.clock, self.scheduler, self.scs,
                                  self._pc, self._stop_run, self.fast_return)
+        self.wake: NativeWake | None = None  # made last: it needs the rest
         self.attach(self.scs)
         self._sp_register = CoreRegister(self.uc, arm.UC_ARM_REG_SP)
         self._reset_registers = RegisterBatch(self.uc, [
@@ -141,6 +135,7 @@ class Cpu(FirmwareInspection):
         self._external_stop = False
         self.sleeping = False
         self.resets = 0
+        self.wake = native_wake_for(self)  # the sleep-wake cycle in C, when it can be
         if image is not None:
             self.load(image)
 
@@ -182,6 +177,8 @@ class Cpu(FirmwareInspection):
             self.callbacks.map_mmio(page, PAGE_BYTES, self.mmio.on_read, self.mmio.on_write,
                                     page, native(page) if native is not None else None)
         self.mmio.forget_routes()
+        if self.wake is not None:
+            self.wake.forget_devices()
 
     def debug_hooks(self) -> DebugHooks:
         """The breakpoint/watchpoint hooks, created on first use (a debugger attached)."""
@@ -252,6 +249,8 @@ class Cpu(FirmwareInspection):
         self.engine.forget_vectors()
         self.mmio.forget_code()
         self._wfi_at.clear()
+        if self.wake is not None:
+            self.wake.forget_code()
 
     def registers(self) -> dict[str, int]:
         """r0-r12, sp, lr, pc and xpsr."""
@@ -287,6 +286,12 @@ class Cpu(FirmwareInspection):
             if self.sleeping:
                 if target is None:
                     return self._result(StopKind.IDLE, None)
+                wake = self.wake
+                if wake is not None and wake.ready(until_cycles):
+                    exit_code = self._wake_natively(wake, until_cycles)
+                    if exit_code is not None:
+                        return self._result(StopKind.EXIT, exit_code)
+                    continue
                 self.clock.add_sleep_cycles(max(0, target - now))  # sleep straight to the event
                 continue
             exit_code = self._execute(target, pc=handler_pc)
@@ -387,16 +392,29 @@ class Cpu(FirmwareInspection):
         """Run towards ``target`` (or ``count`` instructions) from ``pc`` (None: read it);
         returns an exit code when the firmware exits."""
         pc = self._pc.get() if pc is None else pc
-        while True:
-            outcome = self._emulate(target, pc, count)
-            if outcome is not Replay.NOW:
-                return outcome
+        return self._replay_now(self._emulate(target, pc, count), target, count)
+
+    def _replay_now(self, outcome: int | Replay | None, target: int | None,
+                    count: int) -> int | None:
+        while outcome is Replay.NOW:
             # A stop-and-replay of a peripheral access: nothing ran and no time passed, so
             # resume at once rather than through the run loop. A breakpoint on the access
             # has already had its say.
             pc = self._pc.get()
             if self.debug is not None:
                 self.debug.skip_breakpoint_at = pc
+            outcome = self._emulate(target, pc, count)
+        return outcome
+
+    def _wake_natively(self, wake: NativeWake, until_cycles: int | None) -> int | None:
+        """Wakes served in C from this sleep on (cosim.iss.native_wake), then the stop of
+        the run that ended them, if one did, as after :meth:`_emulate`'s own run."""
+        stopped = wake.run(until_cycles)
+        if stopped is None:
+            return None
+        target, start_pc, error = stopped
+        return self._replay_now(
+            self._after_run(target, start_pc, self._no_until, None, error), target, 0)
 
     def _emulate(self, target: int | None, pc: int, count: int = 0) -> int | Replay | None:
         """One emu_start from ``pc`` to ``target``, then act on why it stopped."""
@@ -421,6 +439,12 @@ class Cpu(FirmwareInspection):
         except UcError as raised:
             self.callbacks.flush_native()
             error = raised
+        return self._after_run(target, start_pc, until, resume_block, error)
+
+    def _after_run(self, target: int | None, start_pc: int, until: int,
+                   resume_block: BlockCost | None, error: UcError | None) -> int | Replay | None:
+        """Act on why the run from ``start_pc`` towards ``target`` stopped."""
+        clock = self.clock
         # Read as an enum only when set: the conversion costs more than the stop's test.
         reason = clock.take_stop_reason() if clock.state.stop_reason else StopReason.NONE
         pc = self._pc.get()
@@ -503,179 +527,6 @@ class Cpu(FirmwareInspection):
             self._until = block.address + block.size_bytes
         return None
 
-    # --- stop handlers --------------------------------------------------------------
-
-    def _start_replay(self, pc: int) -> None:
-        is_write, address = self.mmio.begin_replay()
-        if is_write and self.bus.device_at(address) is self.scs:
-            # A system register write can pend an exception that must be taken right
-            # after the store: stop there. (Peripheral writes only schedule events, and
-            # the replay moves the clock's deadline forward to them instead.)
-            block = self._resume_block or self.clock.costs.get(pc, 4)
-            offsets = [block.address + o for o in block.offsets] + [block.address
-                                                                     + block.size_bytes]
-            self._until = next(a for a in offsets if a > pc)
-            self._until_block = block
-
-    def _supervisor_call(self) -> None:
-        state = self.engine.state
-        primask, basepri, faultmask = self.engine.masks()
-        current = state.execution_priority(primask, basepri, faultmask)
-        if state.group_priority(state.priority(Exc.SVCALL)) < current:
-            state.pend(Exc.SVCALL)
-        else:
-            # SVC while it cannot preempt escalates (ARMv7-M B1.5.6).
-            self.scs.control.faults.hfsr |= HFSR_FORCED
-            state.pend(Exc.HARDFAULT)
-
-    def _breakpoint(self, pc: int) -> int | None:
-        instruction = int.from_bytes(self.uc.mem_read(pc, 2), "little")
-        if instruction & 0xFF != SEMIHOSTING_BKPT_IMMEDIATE:
-            raise self._fault_error(FaultInfo(FaultKind.BREAKPOINT, pc,
-                                              detail=f"bkpt 0x{instruction & 0xFF:02x}"))
-        request = self.semihosting.handle()
-        if request is not None:
-            return request.exit_code
-        self._pc.set(pc + 2)
-        return None
-
-    def _exception_return(self, exc_return: int) -> None:
-        # The branch to EXC_RETURN ended its block: settle resolves its penalty.
-        self.clock.settle(exc_return & ~1, False)
-        engine = self.engine
-        returning = engine.current_exception()
-        try:
-            engine.validate_return(exc_return)
-            chained = engine.tail_chain_candidate(returning)
-            if chained is not None:
-                self.clock.add_cycles(engine.tail_chain(returning, chained, exc_return))
-            elif (self.scs.control.sleep_on_exit and exc_return & 0x8
-                  and engine.state.active == [returning]):
-                engine.state.deactivate(returning)
-                self._deferred_return = exc_return
-                self.sleeping, self._sleep_pc = True, None
-            else:
-                self.clock.add_cycles(engine.unstack(returning, exc_return))
-        except InvalidExcReturn as invalid:
-            block = self.clock.current_block()
-            at = block.address + block.offsets[-1] if block else self.pc
-            self._escalate(FaultInfo(FaultKind.INVALID_EXC_RETURN, at, invalid.value, str(invalid)))
-        except StackingError as error:
-            raise self._stacking_fault(error, self.pc) from None
-
-    def _escalate(self, fault: FaultInfo) -> None:
-        """Take the architectural fault exception, or raise CpuFault when none can run."""
-        self.clock.settle(fault.pc, False)
-        self._resume_block = None
-        if fault.kind is not FaultKind.STACK_OUTSIDE_SRAM and not self._sp_in_sram():
-            fault = FaultInfo(FaultKind.STACK_OUTSIDE_SRAM, fault.pc, fault.address,
-                              f"sp 0x{self._sp():08x} is outside SRAM; {fault.kind.value}")
-        number = self.engine.fault_exception(fault)
-        if number is None:
-            raise self._fault_error(fault)
-        return_address = self.pc if fault.kind is FaultKind.INVALID_EXC_RETURN else fault.pc
-        try:
-            self.clock.add_cycles(self.engine.enter(number, return_address))
-        except StackingError as error:
-            raise self._stacking_fault(error, fault.pc) from None
-
-    def _sp(self) -> int:
-        return self._sp_register.get()
-
-    def _sp_in_sram(self) -> bool:
-        sram = self.board.sram
-        return sram.base < self._sp() <= sram.end
-
-    def _stacking_fault(self, error: StackingError, pc: int) -> CpuFault:
-        return self._fault_error(FaultInfo(FaultKind.STACK_OUTSIDE_SRAM, pc,
-                                           error.stack_pointer, str(error)))
-
-    def _fault_error(self, fault: FaultInfo) -> CpuFault:
-        registers = self.registers()
-        registers["pc"] = fault.pc
-        return CpuFault(fault.kind, fault.pc, self.describe(fault.pc), registers,
-                        fault.address, fault.detail, self.clock.cycles)
-
-    # --- Unicorn hooks (rare events only) ---------------------------------------------
-
-    def _on_interrupt(self, number: int) -> None:
-        pc = self._pc.get()
-        if number == 2:
-            self._pause = Pause.SVC
-        elif number == 7:
-            self._pause = Pause.BKPT
-        elif number == 8 or is_exc_return(pc):
-            if self._return_in_hook(pc):
-                return
-            self._pause = Pause.EXC_RETURN
-        elif number == 1:
-            self._fault = FaultInfo(FaultKind.UNDEFINED_INSTRUCTION, pc)
-            self._pause = Pause.FAULT
-        elif number == 4:
-            # Unmapped data accesses arrive through the memory hook, so a data abort here
-            # is an alignment fault: any unaligned access on ARMv6-M, LDM/STRD on ARMv7-M.
-            self._fault = FaultInfo(FaultKind.UNALIGNED_ACCESS, pc,
-                                    detail="alignment fault raised by the core")
-            self._pause = Pause.FAULT
-        else:
-            self._fault = FaultInfo(FaultKind.UNMAPPED_FETCH, pc,
-                                    detail=f"Unicorn interrupt {number}")
-            self._pause = Pause.FAULT
-        self.uc.emu_stop()
-
-    def _return_in_hook(self, exc_return: int) -> bool:
-        """Return from an exception without leaving emu_start: the return writes PC and
-        Unicorn resumes there, saving a stop and a run-loop turn per interrupt (about 9 %
-        of a 10 kHz control step, same cycles). A debugger session, sleep-on-exit, a
-        single step and a run that must end at an exact address take the stop instead."""
-        if self.debug is not None or self._running_exact or self.scs.control.sleep_on_exit:
-            return False
-        self._exception_return(exc_return | 1)
-        self._refresh_stop_flags()
-        return True
-
-    def _on_invalid_instruction(self, uc: Uc, _user: object) -> bool:
-        pc = self._pc.get()
-        previous = int.from_bytes(uc.mem_read(pc - 2, 2), "little") if pc >= 2 else 0
-        if previous == WFE:
-            self._pause = Pause.SLEEP
-        elif previous in _HINTS_AS_NOPS:
-            self._pause = Pause.SLEEP if self.engine.state.pending else None
-            if self._pause is None:
-                return True
-        else:
-            self._fault = FaultInfo(FaultKind.UNDEFINED_INSTRUCTION, pc)
-            self._pause = Pause.FAULT
-        return False
-
-    def _on_bad_memory(self, uc: Uc, access: int, address: int, _size: int, _value: int,
-                       _user: object) -> bool:
-        pc = self._pc.get()
-        if access == UC_MEM_FETCH_UNMAPPED and is_exc_return(address):
-            self._pc.set(address)
-            self._pause = Pause.EXC_RETURN
-            return False
-        if access == UC_MEM_FETCH_UNMAPPED:
-            block = self.clock.current_block()
-            source = block.address + block.offsets[-1] if block else pc
-            kind = FaultKind.UNMAPPED_FETCH
-            detail = f"branch from 0x{source:08x} in {self.describe(source)}"
-            pc = address
-        elif access == UC_MEM_WRITE_PROT:
-            kind, detail = FaultKind.WRITE_TO_FLASH, ""
-        elif access == UC_MEM_WRITE_UNMAPPED:
-            kind, detail = FaultKind.UNMAPPED_WRITE, ""
-        else:
-            kind, detail = FaultKind.UNMAPPED_READ, ""
-        self._fault = FaultInfo(kind, pc, address, detail)
-        self._pause = Pause.FAULT
-        return False
-
-    def _stop_run(self, fault: FaultInfo | None) -> None:
-        """End the current run from a callback: to replay an access, or for a fault."""
-        self._fault = fault
-        self._pause = Pause.MMIO if fault is None else Pause.FAULT
-        self.uc.emu_stop()
 
 
 def _write_stdout(text: str) -> None:

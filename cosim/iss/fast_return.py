@@ -25,7 +25,8 @@ from unicorn.unicorn_py3.unicorn import uclib
 from cosim.iss.timing.clock import ClockState
 from cosim.iss.unicorn_calls import address_of, engine_handle, native_helper
 
-MAX_RETURNED = 16  # as _fastreturn.c's FAST_MAX_RETURNED
+MAX_RETURNED = 16  # as _fastreturn.h's FAST_MAX_RETURNED
+ENTERED = 0x80000000  # a log item that is an entry (the native wake's), not a return
 # "0" keeps every native fast path off: this hook, and cosim.sync's plant and peripherals.
 FASTIO_ENV_VAR = "COSIM_FASTIO"
 _PYTHON_HOOK = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_uint32, ctypes.c_void_p)
@@ -49,7 +50,8 @@ class FastReturnState(ctypes.Structure):
         ("served", ctypes.c_uint64),
         ("returned_cycles", ctypes.c_uint64 * MAX_RETURNED),
         ("pending_profile", ctypes.c_void_p),
-        ("profiling", ctypes.c_uint32), ("reserved2", ctypes.c_uint32),
+        ("profiling", ctypes.c_uint32), ("entry_cycles", ctypes.c_uint32),
+        ("folded_cycles", ctypes.c_uint64),
     )
 
 
@@ -115,7 +117,9 @@ class FastReturn:
         self.state.enabled = 0
 
     def flush(self) -> None:
-        """Apply the returns the native hook made: off the active list, cycles counted.
+        """Apply the log of native exception work in order: the returns the native hook
+        made (off the active list) and the entries the native wake made (onto it), with
+        their cycles counted as exception cycles.
 
         An exception observer (the ``irq.*`` trace, the ISR profiler) reads the cycle
         count when told of a return: it reads the count of the moment it returned."""
@@ -123,18 +127,25 @@ class FastReturn:
         count = state.returned_count
         if count:
             exceptions = self._exceptions
-            if exceptions.observer is None:
-                for k in range(count):
-                    exceptions.deactivate(state.returned[k])
-            else:
-                clock_state = self._cpu.clock.state
-                now = clock_state.cycles
-                for k in range(count):
+            clock_state = self._cpu.clock.state
+            now = clock_state.cycles
+            entries = 0
+            for k in range(count):
+                number = state.returned[k]
+                if exceptions.observer is not None:
                     clock_state.cycles = state.returned_cycles[k]
-                    exceptions.deactivate(state.returned[k])
-                clock_state.cycles = now
+                if number & ENTERED:
+                    exceptions.activate(number & ~ENTERED)
+                    entries += 1
+                else:
+                    exceptions.deactivate(number)
+            clock_state.cycles = now
             state.returned_count = 0
-            self._cpu.clock.exception_cycles += count * state.return_cycles
+            self._cpu.clock.exception_cycles += ((count - entries) * state.return_cycles
+                                                 + entries * state.entry_cycles)
+        if state.folded_cycles:
+            self._cpu.clock.exception_cycles += state.folded_cycles
+            state.folded_cycles = 0
 
     def served(self) -> int:
         """How many returns the native hook has made."""

@@ -49,6 +49,9 @@ class CycleScheduler:
         self.native_pending: Any = None
         self.prepare: Callable[[], None] | None = None
         self.complete_native: Callable[[], None] = lambda: None
+        # The same completion as (C function address, its argument), for native code that
+        # serves the scheduler's turns itself (cosim.iss.native_wake); None: none.
+        self.native_complete: tuple[int, int] | None = None
 
     def schedule(
         self, cycle: int, action: Callable[[int], None], *, priority: int = 0, name: str = ""
@@ -77,6 +80,32 @@ class CycleScheduler:
         native code): it keeps its place among the events of its cycle."""
         event = ScheduledEvent(cycle, 0, sequence, action, name)
         heapq.heappush(self._heap, (cycle, 0, sequence, event))
+        return event
+
+    def head(self) -> tuple[int, int, int, ScheduledEvent] | None:
+        """The earliest live event's ``(cycle, priority, sequence, event)``, or None (the
+        native one not counted)."""
+        heap = self._heap
+        while heap and heap[0][3].cancelled:
+            heapq.heappop(heap)
+        return heap[0] if heap else None
+
+    def withdraw(self, event: ScheduledEvent) -> bool:
+        """Take ``event`` out of the queue (native code serves it for a while): True when
+        it was the head and left the heap, so :meth:`restore` may reuse it; else it is
+        cancelled in place."""
+        heap = self._heap
+        if heap and heap[0][3] is event:
+            heapq.heappop(heap)
+            return True
+        event.cancel()
+        return False
+
+    def restore(self, event: ScheduledEvent, cycle: int, sequence: int) -> ScheduledEvent:
+        """Put a withdrawn ``event`` (its action, name and priority) back at ``cycle``
+        with ``sequence``, drawn while native code served it."""
+        event.cycle, event.sequence, event.cancelled = cycle, sequence, False
+        heapq.heappush(self._heap, (cycle, event.priority, sequence, event))
         return event
 
     def next_cycle(self, waking: bool = False) -> int | None:

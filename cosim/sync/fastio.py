@@ -151,6 +151,7 @@ class FastIo:
         # A partial, not a lambda: one Python frame fewer on every step that ends a
         # conversion in C.
         scheduler.complete_native = functools.partial(complete, pointer)
+        scheduler.native_complete = (ctypes.cast(complete, ctypes.c_void_p).value or 0, pointer)
 
     def __del__(self) -> None:
         # The devices may outlive this: fold their logs in first; the frees leave empty

@@ -19,7 +19,9 @@ Registers: 0x00 CR EN(0); 0x04 PSC; 0x08 ARR; 0x0C CNT (timed read/write);
 An SR clear can be served natively (:mod:`cosim.sync.fastio` sets ``native``): the
 bits cleared wait in the native record until :meth:`flush_native` applies them, which
 every Python access and every flag the timer sets do first (clears and sets keep their
-order).
+order). While the native wake (:mod:`cosim.iss.native_wake`) serves the overflows, its
+record holds SR, the anchor and the update cycles: :meth:`flush_native` reads them back,
+and a write takes the overflow back from it first.
 """
 
 from __future__ import annotations
@@ -50,19 +52,92 @@ class BasicTimer(RegisterDevice):
         self._anchor_count = 0
         self._overflow: ScheduledEvent | None = None
         self._match: ScheduledEvent | None = None
-        self.updates: list[int] = []  # cycles of update events
+        self._updates: list[int] = []  # cycles of update events
         self.matches: list[int] = []  # cycles of compare matches
         self.native: Any = None  # a FastIoW1c while the native path serves SR clears
+        self.wake: Any = None  # a WakeTimerRecord while the native wake serves overflows
+        self._withdrawn_head = False  # the wake's overflow left the heap (it may return)
         # Event names formatted once, not at every overflow.
         self._update_name, self._compare_name = f"{name} update", f"{name} compare"
         super().__init__(name, base)
 
+    @property
+    def updates(self) -> list[int]:
+        """Cycles of update events so far."""
+        if self.wake is not None:
+            self._pull_wake(self.wake)
+        return self._updates
+
     def flush_native(self) -> None:
-        """Apply the SR clears the native path took."""
+        """Apply what the native paths did: the wake's overflows, then the SR clears."""
+        record = self.wake
+        if record is not None:
+            self._pull_wake(record)
         native = self.native
         if native is not None and native.pending_clear:
             self.bank.values[SR] &= ~native.pending_clear
             native.pending_clear = 0
+            if record is not None:
+                record.sr = self.bank.values[SR]
+
+    # --- the native wake ------------------------------------------------------------
+
+    def wake_capable(self) -> bool:
+        """Whether the native wake could serve the next overflow as :meth:`_on_overflow`
+        would: running, compare interrupt off, SR clears served natively."""
+        values, overflow = self.bank.values, self._overflow
+        return not (self.native is None or overflow is None or overflow.cancelled or
+                    self._match is not None or values[DIER] & DIER_CC1IE or
+                    not values[CR] & 1)
+
+    def hand_to_wake(self, record: Any) -> bool:
+        """Let the native wake serve the overflows from now on, if it can serve them as
+        :meth:`_on_overflow` would (running, no compare interrupt, SR clears served
+        natively): fills ``record`` (SR, the period, the event, the IRQ to pend as an
+        exception number) and withdraws the event from the scheduler."""
+        if not self.wake_capable():
+            return False
+        values, overflow = self.bank.values, self._overflow
+        assert overflow is not None
+        if self.wake is not None:
+            self._pull_wake(self.wake)
+        # (SR clears still waiting stay in the native record: the wake applies them at
+        # the next overflow, as _on_overflow does, and a Python access as flush_native.)
+        record.owned, record.sr, record.overflowed, record.log_len = 1, values[SR], 0, 0
+        irq = self._irq
+        record.irq = 16 + irq.number if values[DIER] & DIER_UIE and irq is not None else -1
+        record.period_cycles = (values[ARR] + 1) * (values[PSC] + 1)
+        record.next_cycle, record.next_sequence = overflow.cycle, overflow.sequence
+        self._withdrawn_head = self._scheduler.withdraw(overflow)
+        self.wake = record
+        return True
+
+    def take_back_from_wake(self) -> None:
+        """Serve the overflows in Python again: fold the wake's work in and put the next
+        overflow, as the wake planned it, back in the scheduler."""
+        record = self.wake
+        if record is None:
+            return
+        self._pull_wake(record)
+        self.wake = None
+        record.owned = 0
+        overflow = self._overflow
+        if overflow is not None and self._withdrawn_head:
+            self._overflow = self._scheduler.restore(overflow, record.next_cycle,
+                                                     record.next_sequence)
+        else:
+            self._overflow = self._scheduler.schedule_drawn(
+                record.next_cycle, record.next_sequence, self._on_overflow, self._update_name)
+
+    def _pull_wake(self, record: Any) -> None:
+        count = record.log_len
+        if count:
+            self._updates += record.log_cycles[:count]
+            record.log_len = 0
+        if record.overflowed:
+            self._anchor_cycle, self._anchor_count = record.anchor_cycle, 0
+            record.overflowed = 0
+        self.bank.values[SR] = record.sr
 
     def read(self, address: int, size_bytes: int, now_cycles: int) -> int:
         """A software read."""
@@ -99,6 +174,7 @@ class BasicTimer(RegisterDevice):
 
     def reset(self) -> None:
         """Stopped at 0."""
+        self.take_back_from_wake()
         if self.native is not None:
             self.native.pending_clear = 0
         super().reset()
@@ -107,7 +183,7 @@ class BasicTimer(RegisterDevice):
                 event.cancel()
         self._overflow = self._match = None
         self._anchor_cycle = self._anchor_count = 0
-        self.updates.clear()
+        self._updates.clear()
         self.matches.clear()
 
     @property
@@ -131,6 +207,7 @@ class BasicTimer(RegisterDevice):
         """A software write. CR, PSC, ARR and CNT re-anchor the counter at the count it
         had, keeping the prescaler's phase; SR leaves the counting alone; DIER and CCR1
         re-plan the compare match."""
+        self.take_back_from_wake()
         self.flush_native()
         offset = address - self.base
         if offset not in _COUNTING_REGISTERS:
@@ -166,7 +243,7 @@ class BasicTimer(RegisterDevice):
     def _on_overflow(self, cycle: int) -> None:
         # Every wake of a periodic loop comes here: _schedule's work is done inline (the
         # timer is enabled, or this event would have been cancelled).
-        self.updates.append(cycle)
+        self._updates.append(cycle)
         native, values = self.native, self.bank.values
         if native is not None and native.pending_clear:  # flush_native, inline
             values[SR] &= ~native.pending_clear

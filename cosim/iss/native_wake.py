@@ -1,0 +1,270 @@
+"""The native wake: a core sleeping in WFI between a periodic timer's interrupts, served
+in C (``_wake.c``) without returning to Python at every interrupt.
+
+:meth:`Cpu.run <cosim.iss.cpu.Cpu.run>` asks :meth:`NativeWake.ready` when the core
+sleeps and the next event is the overflow of a timer the wake can serve (a
+:class:`~cosim.iss.peripherals.timer.BasicTimer` whose SR clears the native peripheral
+path serves, compare interrupt off). :meth:`NativeWake.run` then hands the timers'
+overflows to C, which sleeps the clock to each overflow, applies it as the timer would,
+takes the interrupt (``fr_take``) and runs the firmware to its next WFI, in the
+scheduler's order of events, until something needs Python; it takes the overflows back
+and brings the CPU's Python state up to date. Cycles, instructions, registers, events
+and their order are those of the Python path (``COSIM_NATIVE_WAKE=0``), which stays in
+charge whenever a debugger, profiling, the ISR monitor (which watches pends), sleep-on-exit,
+an exact stop or an active exception is involved. An exception observer (the ``irq.*``
+trace) is told of the wake's entries, and of the returns, at their cycles when Python
+replays the exception log: the wake returns to Python each time the log fills.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+from pathlib import Path
+from typing import Any
+
+from unicorn import UcError
+from unicorn import arm_const as arm
+from unicorn.unicorn_py3.unicorn import uclib
+
+from cosim.iss.fast_return import fast_paths_enabled
+from cosim.iss.peripherals.timer import BasicTimer
+from cosim.iss.unicorn_calls import address_of, bare_function, engine_handle, native_helper
+
+WAKE_ENV_VAR = "COSIM_NATIVE_WAKE"  # "0": every wake in Python
+MAX_TIMERS = 4  # as _wake.c's WAKE_MAX_TIMERS
+LOG_CYCLES = 4096  # overflows a timer logs before the wake returns for Python to fold them
+_NONE = 2**64 - 1
+_ASLEEP, _RAN = 1, 2
+_U64 = ctypes.c_uint64
+
+
+class WakeTimerRecord(ctypes.Structure):
+    """``wake_timer`` of _wake.c: one timer while the wake serves its overflows."""
+
+    _fields_ = (
+        ("owned", ctypes.c_uint32), ("sr", ctypes.c_uint32), ("irq", ctypes.c_int32),
+        ("enabled", ctypes.c_uint32), ("group", ctypes.c_int32), ("handler", ctypes.c_uint32),
+        ("period_cycles", _U64), ("next_cycle", _U64), ("next_sequence", _U64),
+        ("anchor_cycle", _U64), ("overflowed", ctypes.c_uint32), ("reserved", ctypes.c_uint32),
+        ("pending_clear", ctypes.c_void_p), ("log_cycles", ctypes.POINTER(_U64)),
+        ("log_len", _U64), ("log_cap", _U64),
+    )
+
+
+class WakeState(ctypes.Structure):
+    """``wake_state`` of _wake.c."""
+
+    _fields_ = (
+        ("uc", ctypes.c_void_p), ("emu_start", ctypes.c_void_p), ("reg_read", ctypes.c_void_p),
+        ("mem_read", ctypes.c_void_p), ("fr_take", ctypes.c_void_p),
+        ("frame_config", ctypes.c_void_p), ("fr", ctypes.c_void_p),
+        ("cycles", ctypes.c_void_p), ("deadline", ctypes.c_void_p),
+        ("block_address", ctypes.c_void_p), ("block_size", ctypes.c_void_p),
+        ("pending_penalty", ctypes.c_void_p), ("stop_reason", ctypes.c_void_p),
+        ("stop_requested", ctypes.c_void_p), ("sequence_counter", ctypes.c_void_p),
+        ("head_cycle", _U64), ("head_priority", _U64), ("head_sequence", _U64),
+        ("due_cycle", ctypes.c_void_p), ("due_sequence", ctypes.c_void_p),
+        ("due_pending", ctypes.c_void_p), ("due_state", ctypes.c_void_p),
+        ("complete_due", ctypes.c_void_p),
+        ("until_cycles", _U64), ("no_until", ctypes.c_uint32), ("sleep_pc", ctypes.c_uint32),
+        ("priority_mask", ctypes.c_uint32), ("prigroup", ctypes.c_uint32),
+        ("stkalign", ctypes.c_uint32), ("pc_id", ctypes.c_uint32),
+        ("wfi_known", ctypes.c_uint32), ("timer_count", ctypes.c_uint32),
+        ("timers", WakeTimerRecord * MAX_TIMERS),
+        ("outcome", ctypes.c_uint32), ("run_status", ctypes.c_uint32),
+        ("run_pc", ctypes.c_uint32), ("pended_count", ctypes.c_uint32),
+        ("pended", ctypes.c_uint32 * MAX_TIMERS),
+        ("run_target", _U64), ("sleep_cycles", _U64), ("wakes", _U64),
+        ("frame_out", ctypes.c_uint32), ("fold", ctypes.c_uint32),
+    )
+
+
+def wake_enabled() -> bool:
+    """False when ``COSIM_NATIVE_WAKE`` is 0 (off, no, false) or every fast path is off."""
+    value = os.environ.get(WAKE_ENV_VAR, "1").strip().lower()
+    return value not in ("0", "off", "no", "false") and fast_paths_enabled()
+
+
+def _wake_library() -> ctypes.CDLL | None:
+    library = native_helper(Path(__file__).resolve().parent, "_wake")
+    if library is not None:
+        library.wake_sizeof_state.restype = ctypes.c_uint64
+        library.wake_sizeof_timer.restype = ctypes.c_uint64
+        if (library.wake_sizeof_state() != ctypes.sizeof(WakeState) or
+                library.wake_sizeof_timer() != ctypes.sizeof(WakeTimerRecord)):
+            raise RuntimeError("_wake.c and native_wake.py disagree on the layout")
+    return library
+
+
+def _field(record: ctypes.Structure, name: str) -> int:
+    return ctypes.addressof(record) + getattr(type(record), name).offset
+
+
+class NativeWake:
+    """The native wake of one CPU (with its native interrupt hook, ``cpu.fast_return``)."""
+
+    def __init__(self, cpu: Any, library: ctypes.CDLL) -> None:
+        self._cpu = cpu
+        self._run = bare_function(library.wake_run)
+        engine, fast_return = cpu.engine, cpu.fast_return
+        self._fast_return = fast_return
+        state = self.state = WakeState()
+        clock_state = cpu.clock.state
+        state.uc = engine_handle(cpu.uc).value
+        state.emu_start = address_of(uclib.uc_emu_start)
+        state.reg_read = address_of(uclib.uc_reg_read)
+        state.mem_read = address_of(uclib.uc_mem_read)
+        state.fr_take = ctypes.cast(engine.native_frames().fr_take, ctypes.c_void_p).value
+        state.frame_config = engine.native_frame_config_address()
+        state.fr = ctypes.addressof(fast_return.state)
+        for name, field in (("cycles", "cycles"), ("deadline", "deadline_cycles"),
+                            ("block_address", "block_address"), ("block_size", "block_size"),
+                            ("pending_penalty", "pending_penalty"),
+                            ("stop_reason", "stop_reason"),
+                            ("stop_requested", "stop_requested")):
+            setattr(state, name, _field(clock_state, field))
+        state.sequence_counter = ctypes.addressof(cpu.scheduler.sequence_counter)
+        state.no_until = cpu._no_until
+        state.pc_id = arm.UC_ARM_REG_PC
+        fast_return.state.entry_cycles = engine.costs.entry_cycles
+        self._state_pointer = ctypes.c_void_p(ctypes.addressof(state))
+        self._logs = [(_U64 * LOG_CYCLES)() for _ in range(MAX_TIMERS)]
+        self._timers: list[BasicTimer] | None = None  # found at the first sleep
+        self._served: list[BasicTimer] = []
+        self._kept = (clock_state, cpu.scheduler.sequence_counter, fast_return)
+
+    def wakes(self) -> int:
+        """How many interrupts the wake has taken natively."""
+        return int(self.state.wakes)
+
+    def forget_devices(self) -> None:
+        """A device was attached: look for the timers again at the next sleep."""
+        self._timers = None
+
+    def forget_code(self) -> None:
+        """The code changed: a WFI the wake knew of may be gone."""
+        self.state.wfi_known = 0
+
+    def _candidates(self) -> list[BasicTimer]:
+        if self._timers is None:
+            pend = self._cpu.scs.state.pend
+            self._timers = [
+                device for device in self._cpu.bus.devices
+                if isinstance(device, BasicTimer) and device.native is not None and
+                (device._irq is None or device._irq.pend_exception == pend)][:MAX_TIMERS]
+        return self._timers
+
+    def ready(self, until_cycles: int | None) -> bool:
+        """Whether the sleeping core's next wake can be native: the next event is a
+        served timer's overflow, and nothing the wake leaves to Python is in play."""
+        cpu = self._cpu
+        head = cpu.scheduler.head()
+        if head is None:
+            return False
+        timers = self._candidates()
+        if not any(head[3] is timer._overflow and timer.wake_capable() for timer in timers):
+            return False
+        if until_cycles is not None and head[0] >= until_cycles:
+            return False
+        exceptions = cpu.scs.state
+        return (cpu.debug is None and not cpu.clock.profiling
+                and type(exceptions.pending) is set and not exceptions.pending
+                and not exceptions.active and cpu._deferred_return is None
+                and not cpu.scs.control.sleep_on_exit and not cpu._external_stop
+                and cpu._until == cpu._no_until and cpu._resume_block is None
+                and cpu._sleep_pc is not None
+                and cpu.board.flash.contains(cpu.scs.control.vtor))
+
+    def run(self, until_cycles: int | None) -> tuple[int, int, UcError | None] | None:
+        """Serve wakes natively from the current sleep until something needs Python.
+
+        Returns None when the core is asleep again (the Python loop goes on from there),
+        or ``(target, start_pc, error)`` of a run whose stop Python must handle, as after
+        its own emu_start (``Cpu._after_run``)."""
+        cpu, state = self._cpu, self.state
+        self._hand_over()
+        exceptions, control = cpu.scs.state, cpu.scs.control
+        state.until_cycles = _NONE if until_cycles is None else until_cycles
+        state.sleep_pc = cpu._sleep_pc
+        state.priority_mask, state.prigroup = exceptions.priority_mask, exceptions.prigroup
+        state.stkalign = (control.ccr >> 9) & 1
+        state.fold = exceptions.observer is None
+        cpu._pause = cpu._fault = None
+        cpu._running_exact = False
+        cpu.uc._hook_exception = None  # the binding's hooks keep their errors here
+        self._fast_return.prepare(False)
+        outcome = self._run(self._state_pointer)
+        self._take_back()
+        clock = cpu.clock
+        clock.sleep_cycles += state.sleep_cycles
+        state.sleep_cycles = 0
+        if outcome == _ASLEEP:
+            self._fast_return.flush()
+            cpu.sleeping, cpu._sleep_pc = True, state.sleep_pc
+            for k in range(state.pended_count):
+                exceptions.pend(state.pended[k])
+            state.pended_count = 0
+            return None
+        cpu.sleeping, cpu._sleep_pc = False, None
+        error: UcError | None = None
+        try:
+            if state.run_status:
+                raise UcError(state.run_status)
+            hook_error = cpu.uc._hook_exception
+            if hook_error is not None:
+                raise hook_error
+            cpu.callbacks.raise_error()
+        except UcError as raised:
+            cpu.callbacks.flush_native()
+            error = raised
+        return int(state.run_target), int(state.run_pc), error
+
+    def _hand_over(self) -> None:
+        cpu, state = self._cpu, self.state
+        exceptions, engine = cpu.scs.state, cpu.engine
+        served: list[BasicTimer] = []
+        for timer in self._candidates():
+            record = state.timers[len(served)]
+            if not timer.hand_to_wake(record):
+                continue
+            number = record.irq
+            if number >= 0:
+                record.enabled = int(exceptions.is_enabled(number))
+                record.group = exceptions.group_priority(exceptions.priority(number))
+                record.handler = engine.vector(number)
+            record.pending_clear = _field(timer.native, "pending_clear")
+            record.log_cycles = ctypes.cast(self._logs[len(served)], ctypes.POINTER(_U64))
+            record.log_cap = LOG_CYCLES
+            served.append(timer)
+        state.timer_count = len(served)
+        self._served = served
+        head = cpu.scheduler.head()
+        if head is None:
+            state.head_cycle = state.head_priority = state.head_sequence = _NONE
+        else:
+            state.head_cycle, state.head_priority, state.head_sequence = head[:3]
+        native = cpu.scheduler.native_pending
+        complete = cpu.scheduler.native_complete
+        if native is not None and complete is not None:
+            state.due_cycle = _field(native, "due_cycle")
+            state.due_sequence = _field(native, "due_sequence")
+            state.due_pending = _field(native, "pending")
+            state.complete_due, state.due_state = complete
+        else:
+            state.due_cycle = state.due_sequence = state.due_pending = None
+            state.complete_due = state.due_state = None
+
+    def _take_back(self) -> None:
+        for timer in self._served:
+            timer.take_back_from_wake()
+        self._served = []
+
+
+def native_wake_for(cpu: Any) -> NativeWake | None:
+    """The native wake for ``cpu``: with its native interrupt hook and exception frames,
+    the library built and neither ``COSIM_NATIVE_WAKE`` nor ``COSIM_FASTIO`` 0."""
+    if cpu.fast_return is None or not wake_enabled() or cpu.engine.native_frames() is None:
+        return None
+    library = _wake_library()
+    return NativeWake(cpu, library) if library is not None else None
