@@ -10,6 +10,10 @@ to Unicorn. The exception it took off the active list waits in the record until
 :meth:`FastReturn.flush` applies it, which every Python callback and the end of each run
 do first. Anything else calls the
 Python hook, unchanged. ``COSIM_CLOCK=python`` keeps every return in Python.
+
+The record's log (``_fastreturn.h``) also takes the entries the native wake
+(:mod:`cosim.iss.native_wake`) makes, so that :meth:`FastReturn.flush` applies entries and
+returns in the order they happened.
 """
 
 from __future__ import annotations
@@ -25,7 +29,7 @@ from unicorn.unicorn_py3.unicorn import uclib
 from cosim.iss.timing.clock import ClockState
 from cosim.iss.unicorn_calls import address_of, engine_handle, native_helper
 
-MAX_RETURNED = 16  # as _fastreturn.h's FAST_MAX_RETURNED
+MAX_RETURNED = 64  # as _fastreturn.h's FAST_MAX_RETURNED
 ENTERED = 0x80000000  # a log item that is an entry (the native wake's), not a return
 # "0" keeps every native fast path off: this hook, and cosim.sync's plant and peripherals.
 FASTIO_ENV_VAR = "COSIM_FASTIO"

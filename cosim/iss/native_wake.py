@@ -34,6 +34,10 @@ from cosim.iss.unicorn_calls import address_of, bare_function, engine_handle, na
 WAKE_ENV_VAR = "COSIM_NATIVE_WAKE"  # "0": every wake in Python
 MAX_TIMERS = 4  # as _wake.c's WAKE_MAX_TIMERS
 LOG_CYCLES = 4096  # overflows a timer logs before the wake returns for Python to fold them
+# A call that serves fewer wakes than this costs more than it saves (every run needed
+# Python: a plant traced at every sync, a peripheral on the Python path): the next
+# BACKOFF_SLEEPS sleeps stay in Python before the wake tries again.
+WORTHWHILE_WAKES, BACKOFF_SLEEPS = 2, 32
 _NONE = 2**64 - 1
 _ASLEEP, _RAN = 1, 2
 _U64 = ctypes.c_uint64
@@ -132,6 +136,7 @@ class NativeWake:
         self._logs = [(_U64 * LOG_CYCLES)() for _ in range(MAX_TIMERS)]
         self._timers: list[BasicTimer] | None = None  # found at the first sleep
         self._served: list[BasicTimer] = []
+        self._backoff = 0  # sleeps left to serve in Python (see BACKOFF_SLEEPS)
         self._kept = (clock_state, cpu.scheduler.sequence_counter, fast_return)
 
     def wakes(self) -> int:
@@ -158,6 +163,9 @@ class NativeWake:
     def ready(self, until_cycles: int | None) -> bool:
         """Whether the sleeping core's next wake can be native: the next event is a
         served timer's overflow, and nothing the wake leaves to Python is in play."""
+        if self._backoff:
+            self._backoff -= 1
+            return False
         cpu = self._cpu
         head = cpu.scheduler.head()
         if head is None:
@@ -194,7 +202,10 @@ class NativeWake:
         cpu._running_exact = False
         cpu.uc._hook_exception = None  # the binding's hooks keep their errors here
         self._fast_return.prepare(False)
+        wakes = state.wakes
         outcome = self._run(self._state_pointer)
+        if state.wakes - wakes < WORTHWHILE_WAKES:
+            self._backoff = BACKOFF_SLEEPS
         self._take_back()
         clock = cpu.clock
         clock.sleep_cycles += state.sleep_cycles

@@ -173,3 +173,68 @@ def test_a_debugger_or_profiling_keeps_the_wake_in_python(
     (seen_native, served), (seen_python, _) = runs
     assert served[0] > 10 and served[0] == served[1] == served[2] < served[3]
     assert seen_native == seen_python
+
+
+def _events_at_overflows(sim: Simulation, period: int, first: int) -> list[tuple[Any, ...]]:
+    """Events of the test's own at the overflows' cycles: one scheduled long before (it
+    comes first among that cycle's events), one scheduled after the overflow before it
+    fired (it comes after). Each records what it sees of the timer and the NVIC."""
+    timer, scheduler, state = sim.devices["TIM0"], sim.cpu.scheduler, sim.cpu.scs.state
+    assert isinstance(timer, BasicTimer)
+    seen: list[tuple[Any, ...]] = []
+
+    def look(cycle: int, label: str) -> None:
+        seen.append((label, cycle, sim.cpu.cycles, len(timer.updates),
+                     timer.peek(timer.base + 0x10, cycle), sorted(state.pending),
+                     list(state.active), sim.cpu.sleeping))
+
+    def later(cycle: int) -> None:
+        scheduler.schedule(cycle + period // 2, lambda at: look(at, "after"))
+
+    for k in range(20, 400, 37):
+        scheduler.schedule(first + k * period, lambda at: look(at, "before"))
+        scheduler.schedule(first + k * period - period // 2, later)
+    return seen
+
+
+def test_python_events_at_an_overflow_keep_their_order(
+        monkeypatch: pytest.MonkeyPatch, control_loop: Path) -> None:
+    period, first = 5000, 5141
+    runs = []
+    for wake in ("1", "0"):
+        sim = _simulation(monkeypatch, wake, control_loop)
+        seen = _events_at_overflows(sim, period, first)
+        sim.cpu.halt_at(first + 250 * period)
+        halted = sim.run(until_s=0.05)
+        seen.append(("end", _observed(sim)))
+        runs.append((halted, seen, _wakes(sim)))
+    (halted, seen_native, wakes), python = runs
+    assert halted.stop is StopKind.HALTED and halted.cycles == first + 250 * period
+    assert wakes > 200 and len(seen_native) == 2 * 7 + 1
+    assert (halted, seen_native) == python[:2]
+
+
+def test_masked_or_disabled_interrupts_are_left_to_python(
+        monkeypatch: pytest.MonkeyPatch, control_loop: Path) -> None:
+    # PRIMASK set behind the firmware's back (the wake pends the line, cannot take it and
+    # hands it over), then the IRQ disabled in the NVIC (the wake pends it for Python,
+    # whose core stays asleep), then both undone: the same runs both ways.
+    from unicorn.arm_const import UC_ARM_REG_PRIMASK
+
+    runs = []
+    for wake in ("1", "0"):
+        sim = _simulation(monkeypatch, wake, control_loop)
+        state, pieces = sim.cpu.scs.state, []
+        for until_ms, change in ((1, None), (2, "mask"), (3, "unmask"), (4, "disable"),
+                                 (5, "enable"), (12, None)):
+            if change in ("mask", "unmask"):
+                sim.cpu.uc.reg_write(UC_ARM_REG_PRIMASK, int(change == "mask"))
+            elif change == "disable":
+                state.enabled_irqs.discard(0)
+            elif change == "enable":
+                state.enabled_irqs.add(0)
+            result = sim.run(until_s=until_ms * 1e-3)
+            pieces.append((change, result, _observed(sim)))
+        runs.append((pieces, _wakes(sim)))
+    assert runs[0][1] > 60  # (after a wake that served nothing, 32 sleeps in Python)
+    assert runs[0][0] == runs[1][0]
