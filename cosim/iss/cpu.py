@@ -148,6 +148,9 @@ class Cpu(CpuStops):
             if segment.data:
                 self.uc.mem_write(segment.physical_address, segment.data)
         self.clock.forget_costs()  # and every translation
+        self._wfi_at.clear()
+        if self.wake is not None:
+            self.wake.forget_code()
         self.reset()
 
     def reset(self) -> None:

@@ -166,11 +166,13 @@ class NativeWake:
         if self._backoff:
             self._backoff -= 1
             return False
+        timers = self._candidates()
+        if not timers:
+            return False
         cpu = self._cpu
         head = cpu.scheduler.head()
         if head is None:
             return False
-        timers = self._candidates()
         if not any(head[3] is timer._overflow and timer.wake_capable() for timer in timers):
             return False
         if until_cycles is not None and head[0] >= until_cycles:
@@ -211,7 +213,12 @@ class NativeWake:
         clock.sleep_cycles += state.sleep_cycles
         state.sleep_cycles = 0
         if outcome == _ASLEEP:
-            self._fast_return.flush()
+            # (A callback's error stops its run at the access, which is no WFI: none is
+            # expected here, but one would be raised as after any run.)
+            hook_error = cpu.uc._hook_exception
+            if hook_error is not None:
+                raise hook_error
+            cpu.callbacks.raise_error()  # (the exception log applied first)
             cpu.sleeping, cpu._sleep_pc = True, state.sleep_pc
             for k in range(state.pended_count):
                 exceptions.pend(state.pended[k])
