@@ -10,8 +10,10 @@ takes the interrupt (``fr_take``) and runs the firmware to its next WFI, in the
 scheduler's order of events, until something needs Python; it takes the overflows back
 and brings the CPU's Python state up to date. Cycles, instructions, registers, events
 and their order are those of the Python path (``COSIM_NATIVE_WAKE=0``), which stays in
-charge whenever a debugger, profiling, the ISR monitor (which watches pends), sleep-on-exit,
-an exact stop or an active exception is involved. An exception observer (the ``irq.*``
+charge whenever a debugger, the ISR monitor (which watches pends), sleep-on-exit, an exact
+stop or an active exception is involved. Block counting (profiling) goes on as in Python:
+the translated code counts, and the wake leaves a run whose last branch's penalty is
+still to be settled to Python. An exception observer (the ``irq.*``
 trace) is told of the wake's entries, and of the returns, at their cycles when Python
 replays the exception log: the wake returns to Python each time the log fills.
 """
@@ -178,8 +180,7 @@ class NativeWake:
         if until_cycles is not None and head[0] >= until_cycles:
             return False
         exceptions = cpu.scs.state
-        return (cpu.debug is None and not cpu.clock.profiling
-                and type(exceptions.pending) is set and not exceptions.pending
+        return (cpu.debug is None and type(exceptions.pending) is set and not exceptions.pending
                 and not exceptions.active and cpu._deferred_return is None
                 and not cpu.scs.control.sleep_on_exit and not cpu._external_stop
                 and cpu._until == cpu._no_until and cpu._resume_block is None

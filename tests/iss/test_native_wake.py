@@ -152,8 +152,10 @@ def test_the_firmware_runs_to_its_exit_the_same(
     assert native[:5] == python[:5]
 
 
-def test_a_debugger_or_profiling_keeps_the_wake_in_python(
+def test_a_debugger_keeps_the_wake_in_python_and_profiles_are_the_same(
         monkeypatch: pytest.MonkeyPatch, control_loop: Path) -> None:
+    from cosim.iss.profiling import Profiler
+
     runs = []
     for wake in ("1", "0"):
         sim = _simulation(monkeypatch, wake, control_loop)
@@ -163,16 +165,19 @@ def test_a_debugger_or_profiling_keeps_the_wake_in_python(
         sim.run(until_s=0.004)
         served.append(_wakes(sim))
         sim.cpu.debug = None
-        sim.cpu.clock.enable_profiling()
-        sim.run(until_s=0.006)
+        profiler = Profiler(sim.cpu)
+        profiler.enable()  # block counting: the wake goes on, the counts are the same
+        sim.run(until_s=0.012)
         served.append(_wakes(sim))
-        sim.cpu.clock.disable_profiling()
-        sim.run(until_s=0.008)
-        served.append(_wakes(sim))
-        runs.append((_observed(sim), served))
-    (seen_native, served), (seen_python, _) = runs
-    assert served[0] > 10 and served[0] == served[1] == served[2] < served[3]
-    assert seen_native == seen_python
+        profile = (profiler.flat_profile(), profiler.annotate("IRQ0_Handler"),
+                   profiler.annotate("main"))
+        profiler.disable()
+        sim.run(until_s=0.014)
+        runs.append((_observed(sim), profile, served))
+    (seen_native, profile_native, served), python = runs
+    assert served[0] > 10 and served[0] == served[1] and served[2] > served[1] + 70
+    assert sum(row.instructions for row in profile_native[0]) > 0
+    assert (seen_native, profile_native) == python[:2]
 
 
 def _events_at_overflows(sim: Simulation, period: int, first: int) -> list[tuple[Any, ...]]:
