@@ -135,7 +135,7 @@ class NativeWake:
         state.pc_id = arm.UC_ARM_REG_PC
         fast_return.state.entry_cycles = engine.costs.entry_cycles
         self._state_pointer = ctypes.c_void_p(ctypes.addressof(state))
-        self._logs = [(_U64 * LOG_CYCLES)() for _ in range(MAX_TIMERS)]
+        self._logs: list[Any] = []  # one per timer slot, made at its first hand-over
         self._timers: list[BasicTimer] | None = None  # found at the first sleep
         self._served: list[BasicTimer] = []
         self._backoff = 0  # sleeps left to serve in Python (see BACKOFF_SLEEPS)
@@ -159,7 +159,8 @@ class NativeWake:
             self._timers = [
                 device for device in self._cpu.bus.devices
                 if isinstance(device, BasicTimer) and device.native is not None and
-                (device._irq is None or device._irq.pend_exception == pend)][:MAX_TIMERS]
+                (device.irq_line is None or device.irq_line.pend_exception == pend)
+            ][:MAX_TIMERS]
         return self._timers
 
     def ready(self, until_cycles: int | None) -> bool:
@@ -175,7 +176,8 @@ class NativeWake:
         head = cpu.scheduler.head()
         if head is None:
             return False
-        if not any(head[3] is timer._overflow and timer.wake_capable() for timer in timers):
+        if not any(head[3] is timer.overflow_event and timer.wake_capable()
+                   for timer in timers):
             return False
         if until_cycles is not None and head[0] >= until_cycles:
             return False
@@ -253,6 +255,8 @@ class NativeWake:
                 record.group = exceptions.group_priority(exceptions.priority(number))
                 record.handler = engine.vector(number)
             record.pending_clear = _field(timer.native, "pending_clear")
+            if len(self._logs) == len(served):
+                self._logs.append((_U64 * LOG_CYCLES)())
             record.log_cycles = ctypes.cast(self._logs[len(served)], ctypes.POINTER(_U64))
             record.log_cap = LOG_CYCLES
             served.append(timer)

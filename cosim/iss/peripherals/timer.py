@@ -82,6 +82,16 @@ class BasicTimer(RegisterDevice):
 
     # --- the native wake ------------------------------------------------------------
 
+    @property
+    def overflow_event(self) -> ScheduledEvent | None:
+        """The scheduled event of the next overflow (None while stopped)."""
+        return self._overflow
+
+    @property
+    def irq_line(self) -> IrqLine | None:
+        """The NVIC line an update pends (None: none)."""
+        return self._irq
+
     def wake_capable(self) -> bool:
         """Whether the native wake could serve the next overflow as :meth:`_on_overflow`
         would: running, compare interrupt off, SR clears served natively."""
