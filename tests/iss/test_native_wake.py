@@ -243,3 +243,17 @@ def test_masked_or_disabled_interrupts_are_left_to_python(
         runs.append((pieces, _wakes(sim)))
     assert runs[0][1] > 60  # (after a wake that served nothing, 32 sleeps in Python)
     assert runs[0][0] == runs[1][0]
+
+
+def test_every_fast_path_off_turns_the_wake_off(
+        monkeypatch: pytest.MonkeyPatch, control_loop: Path) -> None:
+    monkeypatch.setenv("COSIM_FASTIO", "0")
+    monkeypatch.setenv(WAKE_ENV_VAR, "1")
+    sim = Simulation("generic-m3", control_loop, RlcLowPass(), wiring=LOOP_WIRING,
+                     console=lambda _text: None)
+    assert sim.cpu.wake is None and sim.cpu.fast_return is None
+    monkeypatch.setenv("COSIM_FASTIO", "plant")  # timers' SR clears in Python: nothing served
+    sim = Simulation("generic-m3", control_loop, RlcLowPass(), wiring=LOOP_WIRING,
+                     console=lambda _text: None)
+    assert sim.run(until_s=0.002).cycles == 100_000
+    assert sim.cpu.wake is not None and sim.cpu.wake.wakes() == 0
