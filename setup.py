@@ -48,6 +48,12 @@ setup(
             optional=True,  # without a compiler the plant and peripherals stay in Python
         ),
         Extension(
+            "cosim.iss.peripherals._servoregs",
+            sources=["cosim/iss/peripherals/_servoregs.c"],
+            extra_compile_args=["-O3", "-std=c99"],
+            optional=True,  # without a compiler the servo demodulator's registers stay in Python
+        ),
+        Extension(
             "cosim.iss._fastreturn",
             sources=["cosim/iss/_fastreturn.c"],
             extra_compile_args=["-O3", "-std=c99"],

@@ -31,6 +31,15 @@ SOURCE_KINDS = ("adc", "encoder", "servo")  # peripherals whose ports read the p
 DEFAULT_LOOKAHEAD_S = 1e-3
 
 
+def _native_pages_of(device: Any, shared: Callable[[int], Any] | None) -> Any:
+    """The native page lookup for ``device``: its own (``native_pages``, as the servo
+    demodulator's) before the fast peripheral path's."""
+    own = getattr(device, "native_pages", None)
+    if own is None:
+        return shared
+    return lambda page: own(page) or (shared(page) if shared is not None else None)
+
+
 class WiringError(ValueError):
     """A wiring entry names a port or plant signal that does not exist."""
 
@@ -82,7 +91,7 @@ class Simulation:
                 self.fastio.serve(device)
         native_pages = self.fastio.native_pages if self.fastio is not None else None
         for device in self.devices.values():
-            self.cpu.attach(device, native_pages)
+            self.cpu.attach(device, _native_pages_of(device, native_pages))
         self._connect_events(event_wiring)
         self._connect_uarts(uart or {})
         self.recorder = Recorder(self.trace, self.cpu, self.devices, self.runner, plant)

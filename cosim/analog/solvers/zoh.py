@@ -13,6 +13,7 @@ values are the same bits, so where a crossing is found does not change.
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 
@@ -24,7 +25,7 @@ from cosim.analog.solvers.events import (
     advance_with_events,
     compile_affine_scan,
 )
-from cosim.analog.solvers.zoh_discretisation import ZohDiscretisation
+from cosim.analog.solvers.zoh_discretisation import ZohDiscretisation, shared_discretisation
 from cosim.analog.solvers.zoh_native import (
     NO_OUTPUTS,
     NativeAdvance,
@@ -40,6 +41,7 @@ _SAMPLES_PER_FASTEST_TIME_CONSTANT = 2.0
 # Linear forms whose discretisation is kept: a plant with two bridges, friction and stop
 # modes switches among about 50 (each costs ~130 µs to rebuild, a few kB to keep).
 _FORMS_KEPT = 64
+_OFF_VALUES = ("0", "off", "no", "false")
 # Compiled affine event sets kept (one per plant mode, typically).
 _EVENT_SETS_KEPT = 64
 
@@ -55,13 +57,20 @@ class ZohSolver:
     ``native`` (default: when built and not switched off, see
     :mod:`cosim.analog.solvers.zoh_native`) takes a quiet synchronisation of a plant with
     affine events in one C call; None lets the environment decide.
+
+    ``shared`` takes each form's discretisation from the process-wide cache
+    (:func:`~cosim.analog.solvers.zoh_discretisation.shared_discretisation`, by content);
+    False builds private ones; None (default) shares unless ``COSIM_SHARED_ZOH=0``. The
+    results are the same bits either way.
     """
 
     def __init__(self, *, cache_size: int = 256, fast_path: bool = True,
                  max_condition: float = 1e3, max_event_samples: int = 64,
                  event_time_tolerance_s: float = 1e-15, max_events: int = 10_000,
-                 native: bool | None = None) -> None:
+                 native: bool | None = None, shared: bool | None = None) -> None:
         self.cache_size = cache_size
+        self.shared = shared if shared is not None else \
+            os.environ.get("COSIM_SHARED_ZOH", "1").strip().lower() not in _OFF_VALUES
         self.fast_path = fast_path
         self.max_condition = max_condition
         self.max_event_samples = max_event_samples
@@ -106,9 +115,9 @@ class ZohSolver:
             if form.A.shape != (n, n) or form.B.shape != (n, m):
                 raise SolverError(f"{type(plant).__name__}.linear(): A{form.A.shape} and "
                                   f"B{form.B.shape} do not match {n} states, {m} inputs")
-            entry = (form, ZohDiscretisation(form, cache_size=self.cache_size,
-                                             fast_path=self.fast_path,
-                                             max_condition=self.max_condition))
+            build = shared_discretisation if self.shared else ZohDiscretisation
+            entry = (form, build(form, cache_size=self.cache_size, fast_path=self.fast_path,
+                                 max_condition=self.max_condition))
             if len(self._forms) >= _FORMS_KEPT:
                 self._forms.pop(next(iter(self._forms)))
             self._forms[id(form)] = entry
@@ -191,10 +200,15 @@ class ZohSolver:
         return None if scan(x0.tolist(), rows, u.tolist()) else x_end
 
     def _native_step(self, disc: ZohDiscretisation, h_s: float) -> tuple[int, np.ndarray]:
-        """(samples, stacked matrices) of an interval of ``h_s`` (s), kept for ``disc``."""
-        if self._steps_of is not disc or len(self._steps) >= self.cache_size:
-            self._steps.clear()  # another mode, or as many lengths as the LRU keeps
+        """(samples, stacked matrices) of an interval of ``h_s`` (s), kept with ``disc``."""
+        if self._steps_of is not disc:  # another mode: its own lengths
+            self._steps = disc.native_steps.setdefault(self.max_event_samples, {})
             self._steps_of = disc
+            step = self._steps.get(h_s)
+            if step is not None:
+                return step
+        if len(self._steps) >= self.cache_size:
+            self._steps.clear()  # as many lengths as the LRU keeps
         samples = self._sample_count(disc, h_s)
         step = self._steps[h_s] = (samples, disc.stacked_matrices(h_s, samples))
         return step

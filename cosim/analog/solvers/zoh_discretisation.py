@@ -18,6 +18,12 @@ and a hit returns the very matrix a miss would build.
 An event scan needs the state at several fractions of one interval; ``states_along``
 returns all of them from one stacked matrix (kept under the same interval length) in one
 matrix product.
+
+``shared_discretisation`` hands every solver of a process the same discretisation for
+the same (A, B) content: a testbench run builds a new plant and solver, and its three
+amplifier modes' eigendecompositions and some 95 interval lengths' matrices took about
+a tenth of a 20 ms disk seek's wall time to rebuild. Sharing changes no result, because
+every matrix is a function of (A, B, h) alone.
 """
 
 from __future__ import annotations
@@ -58,6 +64,30 @@ def sample_offsets_s(h_s: float, samples: int) -> list[float]:
     return [h_s * k / samples for k in range(1, samples)] + [h_s]
 
 
+# Discretisations kept for sharing, by content: a plant switching among ~50 forms fits.
+_SHARED_KEPT = 128
+_shared: dict[tuple[object, ...], ZohDiscretisation] = {}
+
+
+def shared_discretisation(form: LinearForm, *, cache_size: int = 256,
+                          fast_path: bool = True,
+                          max_condition: float = 1e3) -> ZohDiscretisation:
+    """The process's discretisation of ``form``'s (A, B) with these options, built on first
+    use (its matrices are a function of the content alone, so any user gets the bits a
+    fresh one would give)."""
+    a, b = form.A, form.B
+    key = (a.shape, b.shape, a.dtype.str, b.dtype.str, a.tobytes(), b.tobytes(),
+           cache_size, fast_path, max_condition)
+    disc = _shared.get(key)
+    if disc is None:
+        disc = ZohDiscretisation(form, cache_size=cache_size, fast_path=fast_path,
+                                 max_condition=max_condition)
+        if len(_shared) >= _SHARED_KEPT:
+            _shared.pop(next(iter(_shared)))
+        _shared[key] = disc
+    return disc
+
+
 class ZohDiscretisation:
     """[Φ(h) - I, Γ(h)] of one LinearForm, for arbitrary interval lengths h (s)."""
 
@@ -76,6 +106,9 @@ class ZohDiscretisation:
         self._views: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self._cache_size = cache_size
         self._cached_matrices = 0
+        # For the native ZOH step (ZohSolver): per event-sample limit, h -> (samples,
+        # stacked matrices), both functions of h: kept here so that they are shared too.
+        self.native_steps: dict[int, dict[float, tuple[int, np.ndarray]]] = {}
 
         eigenvalues, vectors = np.linalg.eig(a)
         finite = bool(np.all(np.isfinite(eigenvalues)))

@@ -17,6 +17,12 @@ less trivial digital model"). SR.MARK sets (SR.OVR too if MARK was still set: th
 missed a mark) and, with CR.IE, the interrupt is pended. Registers change only at marks,
 so every access is untimed: reads need no exact-cycle replay.
 
+The register words live in one ctypes record (``ServoRegisters``) that ``_servoregs.c``
+serves in place: with the library built (and ``COSIM_FASTIO``/``COSIM_NATIVE_SERVO`` not
+0), Unicorn calls C for this page, and word reads and SR clears, four a mark, never enter
+Python (:meth:`ServoDemodulator.native_pages`). Python writes the same record at each
+mark, so both paths see one state.
+
 Registers (offsets from the base):
   0x00 CR      EN(0) IE(1)
   0x04 SR      MARK(0, W1C) OVR(1, W1C)
@@ -30,20 +36,54 @@ Registers (offsets from the base):
 
 from __future__ import annotations
 
+import ctypes
 import math
+import os
 from fractions import Fraction
-from typing import NamedTuple
+from pathlib import Path
+from typing import Any, NamedTuple
 
+from cosim.iss.bus import PAGE_BYTES
 from cosim.iss.peripherals.device import IrqLine, RegisterDevice
 from cosim.iss.peripherals.ports import AnalogSource
 from cosim.iss.scheduler import CycleScheduler, ScheduledEvent
 from cosim.iss.system.registers import Access, Register, RegisterBank
+from cosim.iss.unicorn_calls import native_helper
 
 CR_EN, CR_IE = 1, 2
 SR_MARK, SR_OVR = 1, 2
 PES_ONE_TRACK = 1 << 16
 CR, SR, TRACK, PES, COUNT, PERIOD, MARKS, STAMP = range(0, 0x20, 4)
 WORD = 0xFFFFFFFF
+_OFF_VALUES = ("0", "off", "no", "false")
+
+
+class ServoRegisters(ctypes.Structure):
+    """``sv_region`` of _servoregs.c: the register words, served in place."""
+
+    _fields_ = (
+        ("py_read", ctypes.c_void_p), ("py_write", ctypes.c_void_p),
+        ("window", ctypes.c_uint64), ("words", ctypes.c_uint32 * 8),
+        ("native_accesses", ctypes.c_uint64), ("python_accesses", ctypes.c_uint64),
+    )
+
+
+_library: list[ctypes.CDLL | None] = []
+
+
+def native_library() -> ctypes.CDLL | None:
+    """``_servoregs`` when built and not switched off (``COSIM_FASTIO=0`` or
+    ``COSIM_NATIVE_SERVO=0``, read at each call), else None."""
+    for variable in ("COSIM_FASTIO", "COSIM_NATIVE_SERVO"):
+        if os.environ.get(variable, "1").strip().lower() in _OFF_VALUES:
+            return None
+    if not _library:
+        library = native_helper(Path(__file__).resolve().parent, "_servoregs")
+        if library is not None and \
+                library.sv_sizeof_region() != ctypes.sizeof(ServoRegisters):
+            raise RuntimeError("_servoregs.c and ServoRegisters disagree on the layout")
+        _library.append(library)
+    return _library[0]
 
 
 class ServoSample(NamedTuple):
@@ -90,34 +130,64 @@ class ServoDemodulator(RegisterDevice):
         self.record = record
         self.samples: list[ServoSample] = []
         self._next: ScheduledEvent | None = None
+        self.registers = ServoRegisters(window=base & (PAGE_BYTES - 1))
+        self._words = self.registers.words
         self._init_state()
         super().__init__(name, base)
+        self._words[PERIOD >> 2] = self.bank.values[PERIOD]
+        self._words[MARKS >> 2] = self.bank.values[MARKS]
         self._schedule_next()
 
     def _init_state(self) -> None:
         self.count = 0
-        self.sr = 0
         self.track = 0
         self.pes = 0
-        self.stamp = 0
+        words = self._words
+        for offset in (CR, SR, TRACK, PES, COUNT, STAMP):
+            words[offset >> 2] = 0
         self.samples.clear()
 
+    @property
+    def sr(self) -> int:
+        """SR's value (MARK, OVR)."""
+        return int(self._words[SR >> 2])
+
+    @sr.setter
+    def sr(self, value: int) -> None:
+        self._words[SR >> 2] = value
+
+    @property
+    def stamp(self) -> int:
+        """The cycle of the last latched mark, low 32 bits."""
+        return int(self._words[STAMP >> 2])
+
+    def native_pages(self, page: int) -> tuple[Any, Any, ServoRegisters] | None:
+        """The C callbacks and register record serving ``page`` (for Cpu.attach), or None:
+        not this device's first page, or the library not built or switched off."""
+        library = native_library()
+        if library is None or page != self.base & ~(PAGE_BYTES - 1):
+            return None
+        return (ctypes.cast(library.sv_mmio_read, ctypes.c_void_p),
+                ctypes.cast(library.sv_mmio_write, ctypes.c_void_p), self.registers)
+
     def _build_bank(self) -> RegisterBank:
+        words = self._words
         return RegisterBank(self.name, self.base, [
-            Register("CR", CR, writable_mask=CR_EN | CR_IE, description="EN IE"),
-            Register("SR", SR, Access.W1C, on_read=lambda _n: self.sr,
+            Register("CR", CR, writable_mask=CR_EN | CR_IE, on_write=self._write_cr,
+                     description="EN IE"),
+            Register("SR", SR, Access.W1C, on_read=lambda _n: int(words[SR >> 2]),
                      on_write=self._write_sr, description="MARK OVR"),
-            Register("TRACK", TRACK, Access.RO, on_read=lambda _n: self.track & WORD,
+            Register("TRACK", TRACK, Access.RO, on_read=lambda _n: int(words[TRACK >> 2]),
                      description="track latched at the last mark (int32)"),
-            Register("PES", PES, Access.RO, on_read=lambda _n: self.pes & WORD,
+            Register("PES", PES, Access.RO, on_read=lambda _n: int(words[PES >> 2]),
                      description="position error, 1/65536 track (int32)"),
-            Register("COUNT", COUNT, Access.RO, on_read=lambda _n: self.count & WORD,
+            Register("COUNT", COUNT, Access.RO, on_read=lambda _n: int(words[COUNT >> 2]),
                      description="marks since reset"),
             Register("PERIOD", PERIOD, Access.RO, reset=math.floor(self.period_cycles),
                      description="mark period, CPU cycles (rounded down)"),
             Register("MARKS", MARKS, Access.RO, reset=self.marks_per_rev,
                      description="marks per revolution"),
-            Register("STAMP", STAMP, Access.RO, on_read=lambda _n: self.stamp & WORD,
+            Register("STAMP", STAMP, Access.RO, on_read=lambda _n: int(words[STAMP >> 2]),
                      description="cycle of the last latched mark (low 32 bits)"),
         ])
 
@@ -137,23 +207,31 @@ class ServoDemodulator(RegisterDevice):
         self._next = self._scheduler.schedule(self.mark_cycle(self.count + 1), self._on_mark,
                                               name=self._event_name)
 
+    def _write_cr(self, _value: int, _now: int) -> None:
+        self._words[CR >> 2] = self.bank.values[CR]
+
     def _write_sr(self, value: int, _now: int) -> None:
-        self.sr &= ~(value & (SR_MARK | SR_OVR))
+        self._words[SR >> 2] &= ~(value & (SR_MARK | SR_OVR))
 
     def _on_mark(self, cycle: int) -> None:
-        self.count += 1
-        cr = self.bank.values[CR]
+        self.count = count = self.count + 1
+        words = self._words
+        words[COUNT >> 2] = count & WORD
+        cr = words[CR >> 2]
         if cr & CR_EN:
             position = float(self.source.sample_V(cycle))
             if not math.isfinite(position):
                 raise ValueError(f"{self.name}: head position {position} at cycle {cycle}")
-            self.track, self.pes = latch(position)
-            self.stamp = cycle
+            # latch(), inline: this runs at every mark.
+            self.track = track = math.floor(position + 0.5)
+            self.pes = pes = round((position - track) * PES_ONE_TRACK)
+            words[TRACK >> 2] = track & WORD
+            words[PES >> 2] = pes & WORD
+            words[STAMP >> 2] = cycle & WORD
             if self.record:
-                self.samples.append(ServoSample(cycle, position, self.track, self.pes))
-            if self.sr & SR_MARK:
-                self.sr |= SR_OVR
-            self.sr |= SR_MARK
+                self.samples.append(ServoSample(cycle, position, track, pes))
+            sr = words[SR >> 2]
+            words[SR >> 2] = sr | (SR_MARK | SR_OVR if sr & SR_MARK else SR_MARK)
             if cr & CR_IE and self._irq is not None:
                 self._irq.pend()
         self._schedule_next()

@@ -1,0 +1,74 @@
+"""The 20,000-track seek with each of the disk's fast paths on and off gives the same run,
+bit for bit: the servo demodulator's registers served in C (``COSIM_NATIVE_SERVO``) and
+the ZOH discretisations shared across runs by content (``COSIM_SHARED_ZOH``).
+
+(The native ZOH step itself is compared with numpy's, to rounding, in
+test_disk_native.py.)"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim.analog.solvers import zoh_discretisation
+from cosim.iss.peripherals.servo_demod import native_library
+from cosim.testbench import load_testbench, run_variant
+from cosim.testbench.record import RunRecord
+
+ROOT = Path(__file__).resolve().parents[2]
+LONG_SEEK = ROOT / "testbenches" / "disk_seek_long.toml"
+UNTIMED = ("wall_time_s", "real_time_factor")
+
+
+def _seek() -> RunRecord:
+    return run_variant(load_testbench(LONG_SEEK, []))
+
+
+def _assert_same_run(a: RunRecord, b: RunRecord) -> None:
+    sa, sb = a.simulation, b.simulation
+    assert (sa.cycles, sa.cpu.instructions) == (sb.cycles, sb.cpu.instructions)
+    assert sa.runner is not None and sb.runner is not None
+    assert sa.runner.events == sb.runner.events
+    assert sa.runner.syncs == sb.runner.syncs
+    assert np.array_equal(sa.runner.state, sb.runner.state)
+    assert {k: v for k, v in a.metrics.items() if k not in UNTIMED} == \
+        {k: v for k, v in b.metrics.items() if k not in UNTIMED}
+    assert sa.trace.names() == sb.trace.names()
+    for name in sa.trace.names():
+        assert np.array_equal(sa.trace.get(name).ticks(), sb.trace.get(name).ticks()), name
+        assert np.array_equal(sa.trace.get(name).values(), sb.trace.get(name).values()), name
+    assert sa.devices["SERVO0"].samples == sb.devices["SERVO0"].samples
+    assert sa.devices["DAC0"].writes == sb.devices["DAC0"].writes
+
+
+@pytest.mark.skipif(native_library() is None, reason="_servoregs is not built")
+def test_servo_registers_in_c_give_the_same_seek(
+        monkeypatch: pytest.MonkeyPatch, firmware: Callable[[str, str], Path]) -> None:
+    firmware("hdd-m4f", "demos/disk_servo")
+    native = _seek()
+    registers = native.simulation.devices["SERVO0"].registers  # type: ignore[attr-defined]
+    # Four accesses a mark (SR read and clear, TRACK, PES) never reached Python.
+    assert registers.native_accesses >= 4 * native.simulation.devices["SERVO0"].count - 8
+    monkeypatch.setenv("COSIM_NATIVE_SERVO", "0")
+    python = _seek()
+    assert python.simulation.devices["SERVO0"].registers.native_accesses == 0  # type: ignore[attr-defined]
+    _assert_same_run(native, python)
+
+
+def test_shared_discretisations_give_the_same_seek(
+        monkeypatch: pytest.MonkeyPatch, firmware: Callable[[str, str], Path]) -> None:
+    firmware("hdd-m4f", "demos/disk_servo")
+    zoh_discretisation._shared.clear()
+    first = _seek()    # builds the shared discretisations
+    second = _seek()   # takes them, with their matrices, as built by the first run
+    monkeypatch.setenv("COSIM_SHARED_ZOH", "0")
+    private = _seek()
+    assert first.simulation.runner is not None
+    assert first.simulation.runner.solver.shared
+    assert private.simulation.runner is not None
+    assert not private.simulation.runner.solver.shared
+    _assert_same_run(first, second)
+    _assert_same_run(first, private)
