@@ -54,6 +54,12 @@ setup(
             optional=True,  # without a compiler the servo demodulator's registers stay in Python
         ),
         Extension(
+            "cosim.sync._timedwrite",
+            sources=["cosim/sync/_timedwrite.c"],
+            extra_compile_args=["-O3", "-std=c99"],
+            optional=True,  # without a compiler Python times every timed write
+        ),
+        Extension(
             "cosim.iss._fastreturn",
             sources=["cosim/iss/_fastreturn.c"],
             extra_compile_args=["-O3", "-std=c99"],

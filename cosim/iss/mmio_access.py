@@ -166,6 +166,18 @@ class MmioAccesses:
             return
         device.write(address, size, value, self._clock_state.cycles)
 
+    def apply_timed_write(self, address: int, size: int, value: int, cycle: int) -> None:
+        """A store to a timed register whose exact ``cycle`` a native path found by
+        :meth:`_cycle_of_access`'s rules (cosim.sync.timed_writes): applied as
+        :meth:`on_write` applies it once timed. Never a replay, never the SCS."""
+        if self._returned is not None and self._returned.returned_count:
+            self._fast_return.flush()
+        route = self._routes.get(address) or self._route(address)
+        device = route[0]
+        assert device is not None and device is not self._scs and route[2]
+        device.write(address, size, value, cycle)
+        self._stop_for_new_events()
+
     def _end_replay(self) -> None:
         self._replay = None
         if self.native is not None:

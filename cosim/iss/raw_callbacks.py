@@ -52,6 +52,11 @@ class RawCallbacks:
             self.error = error
         self._uc.emu_stop()
 
+    def fail(self, error: BaseException) -> None:
+        """Keep ``error`` (the first one) and stop: for a native path's own Python
+        callback, which must not raise through C; :meth:`raise_error` raises it."""
+        self._fail(error)
+
     def map_mmio(self, address: int, size_bytes: int, read: MmioRead, write: MmioWrite,
                  user: int, native: NativeMmio | None = None) -> None:
         """Map ``size_bytes`` at ``address`` as MMIO served by ``read`` and ``write``.

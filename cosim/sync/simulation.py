@@ -7,7 +7,7 @@ at or after them. Seconds are derived (``cycles / clock_hz``).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +24,7 @@ from cosim.sync.native_plant import make_runner
 from cosim.sync.plant_runner import PlantRunner
 from cosim.sync.ports import PlantInputPort, PlantOutputPort
 from cosim.sync.recording import Recorder, RecordingError
+from cosim.sync.timed_writes import timed_writes_for
 from cosim.sync.trace import Trace
 
 EVENT_PREFIX = "event:"
@@ -31,13 +32,15 @@ SOURCE_KINDS = ("adc", "encoder", "servo")  # peripherals whose ports read the p
 DEFAULT_LOOKAHEAD_S = 1e-3
 
 
-def _native_pages_of(device: Any, shared: Callable[[int], Any] | None) -> Any:
+def _native_pages_of(device: Any, lookups: Sequence[Callable[[int], Any]]) -> Any:
     """The native page lookup for ``device``: its own (``native_pages``, as the servo
-    demodulator's) before the fast peripheral path's."""
+    demodulator's) before the C-timed writes' and the fast peripheral path's."""
     own = getattr(device, "native_pages", None)
-    if own is None:
-        return shared
-    return lambda page: own(page) or (shared(page) if shared is not None else None)
+    chain = ([own] if own is not None else []) + list(lookups)
+    if not chain:
+        return None
+    return lambda page: next((found for lookup in chain
+                              if (found := lookup(page)) is not None), None)
 
 
 class WiringError(ValueError):
@@ -89,9 +92,14 @@ class Simulation:
         for device in self.devices.values():
             if self.fastio is not None:
                 self.fastio.serve(device)
-        native_pages = self.fastio.native_pages if self.fastio is not None else None
+        self.timed_writes = timed_writes_for(self.cpu)
         for device in self.devices.values():
-            self.cpu.attach(device, _native_pages_of(device, native_pages))
+            if self.timed_writes is not None:
+                self.timed_writes.serve(device)
+        lookups = [lookup.native_pages for lookup in (self.timed_writes, self.fastio)
+                   if lookup is not None]
+        for device in self.devices.values():
+            self.cpu.attach(device, _native_pages_of(device, lookups))
         self._connect_events(event_wiring)
         self._connect_uarts(uart or {})
         self.recorder = Recorder(self.trace, self.cpu, self.devices, self.runner, plant)

@@ -1,6 +1,7 @@
 """The 20,000-track seek with each of the disk's fast paths on and off gives the same run,
-bit for bit: the servo demodulator's registers served in C (``COSIM_NATIVE_SERVO``) and
-the ZOH discretisations shared across runs by content (``COSIM_SHARED_ZOH``).
+bit for bit: the servo demodulator's registers served in C (``COSIM_NATIVE_SERVO``), the
+DAC's DR writes timed in C (``COSIM_NATIVE_TIMING``) and the ZOH discretisations shared
+across runs by content (``COSIM_SHARED_ZOH``).
 
 (The native ZOH step itself is compared with numpy's, to rounding, in
 test_disk_native.py.)"""
@@ -15,6 +16,7 @@ import pytest
 
 from cosim.analog.solvers import zoh_discretisation
 from cosim.iss.peripherals.servo_demod import native_library
+from cosim.sync.timed_writes import timing_library
 from cosim.testbench import load_testbench, run_variant
 from cosim.testbench.record import RunRecord
 
@@ -72,3 +74,30 @@ def test_shared_discretisations_give_the_same_seek(
     assert not private.simulation.runner.solver.shared
     _assert_same_run(first, second)
     _assert_same_run(first, private)
+
+
+@pytest.mark.skipif(timing_library() is None, reason="_timedwrite is not built")
+def test_dac_writes_timed_in_c_give_the_same_seek(
+        monkeypatch: pytest.MonkeyPatch, firmware: Callable[[str, str], Path]) -> None:
+    firmware("hdd-m4f", "demos/disk_servo")
+    native = _seek()
+    timed = native.simulation.timed_writes
+    assert timed is not None
+    in_c, _in_python = timed.counts()
+    # Every DR write of the servo loop but the very first ones was timed in C.
+    assert in_c >= len(native.simulation.devices["DAC0"].writes) - 2 > 300
+    monkeypatch.setenv("COSIM_NATIVE_TIMING", "0")
+    python = _seek()
+    assert python.simulation.timed_writes is None
+    _assert_same_run(native, python)
+
+
+def test_every_native_path_off_gives_the_same_seek(
+        monkeypatch: pytest.MonkeyPatch, firmware: Callable[[str, str], Path]) -> None:
+    """With all of them off at once (the plant's native ZOH step stays on: it is compared
+    with numpy's in test_disk_native.py, to rounding)."""
+    firmware("hdd-m4f", "demos/disk_servo")
+    native = _seek()
+    for variable in ("COSIM_NATIVE_SERVO", "COSIM_NATIVE_TIMING", "COSIM_SHARED_ZOH"):
+        monkeypatch.setenv(variable, "0")
+    _assert_same_run(native, _seek())

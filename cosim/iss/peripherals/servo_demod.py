@@ -234,4 +234,9 @@ class ServoDemodulator(RegisterDevice):
             words[SR >> 2] = sr | (SR_MARK | SR_OVR if sr & SR_MARK else SR_MARK)
             if cr & CR_IE and self._irq is not None:
                 self._irq.pend()
-        self._schedule_next()
+        fired = self._next
+        if fired is not None and not fired.cancelled and fired.cycle == cycle:
+            # The handle that just fired, again (a new sequence number, as a new event's).
+            self._scheduler.reschedule(fired, self.mark_cycle(count + 1))
+        else:
+            self._schedule_next()
