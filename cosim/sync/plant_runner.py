@@ -17,11 +17,13 @@ from typing import Any
 
 import numpy as np
 
+from cosim.analog.plant import Plant
 from cosim.analog.solvers.base import as_float_array
 from cosim.iss.scheduler import CycleScheduler, ScheduledEvent
 
 EventSink = Callable[[int, bool], None]  # (cycle, level after the crossing)
 LOOKAHEAD_PRIORITY = -1  # plant events fire before peripheral events at the same cycle
+_IDENTITY_ON_INPUTS = Plant.on_inputs
 
 
 @dataclass(frozen=True)
@@ -180,7 +182,9 @@ class PlantRunner:
             return
         self.inputs = self.inputs.copy()
         self.inputs[index] = value
-        self.state = as_float_array(self.plant.on_inputs(self.time_s, self.state, self.inputs))
+        if getattr(type(self.plant), "on_inputs", None) is not _IDENTITY_ON_INPUTS:
+            self.state = as_float_array(self.plant.on_inputs(self.time_s, self.state,
+                                                             self.inputs))
         self._output_values = None
         if self._event_sinks or self._lookahead is not None:  # else nothing to look for
             self.schedule_lookahead(cycles)

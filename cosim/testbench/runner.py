@@ -6,8 +6,10 @@ sweep calls once per parameter set.
 
 from __future__ import annotations
 
+import gc
 import json
 import math
+import os
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -27,6 +29,7 @@ RunDriver = Callable[[Simulation, int], RunResult]  # runs the simulation to a c
 # Enough for the 30-character progress bar (and the sweep's deadline check): every slice
 # end stops the CPU at its exact cycle, which at 200 slices cost ~6 % of a 20 ms disk seek.
 PROGRESS_SLICES = 50
+_OFF_VALUES = ("0", "off", "no", "false")
 
 
 @dataclass(frozen=True)
@@ -137,9 +140,21 @@ def run_variant(bench: Testbench, *, driver: RunDriver | None = None,
         instrument(sim)
     end_cycles = round(bench.duration_s * sim.board.clock_hz)
     drive = driver or run_in_slices(None, bench.variant)
-    started = time.perf_counter()
-    result = drive(sim, end_cycles)
-    wall_s = time.perf_counter() - started
+    # What exists before the run (the modules, earlier runs' records and garbage) is
+    # left out of the cyclic collector's passes while it runs: a full pass over that
+    # heap cost a 20 ms disk seek up to a third of its wall time. The run's own objects
+    # are collected as usual; the rest is collected after (COSIM_GC_FREEZE=0: not set
+    # aside).
+    freeze = os.environ.get("COSIM_GC_FREEZE", "1").strip().lower() not in _OFF_VALUES
+    if freeze:
+        gc.freeze()
+    try:
+        started = time.perf_counter()
+        result = drive(sim, end_cycles)
+        wall_s = time.perf_counter() - started
+    finally:
+        if freeze:
+            gc.unfreeze()
     run = RunRecord(testbench=bench, simulation=sim, result=result, wall_s=wall_s,
                     console="".join(console),
                     uart_output={name: capture.data for name, capture in captures.items()})

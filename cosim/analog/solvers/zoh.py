@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import os
+from typing import Any
 
 import numpy as np
 
@@ -97,6 +98,8 @@ class ZohSolver:
         # [C D] of each form whose outputs the native step computes (NO_OUTPUTS: it does not).
         self._output_matrices: dict[int, tuple[LinearForm, np.ndarray]] = {}
         self._last_outputs_matrix: np.ndarray | None = None
+        # (form, events, steps, table, [C D], n, p, native) of the last native quiet step.
+        self._quick: tuple[Any, ...] | None = None
         self.quiet_outputs: list[float] | None = None
         """The plant's outputs at the state the last ``advance_quiet`` returned, when the
         native step computed them (units of ``plant.outputs``), else None."""
@@ -153,8 +156,25 @@ class ZohSolver:
         equal to rounding, which also sets ``quiet_outputs``. For a caller that passes
         C-contiguous float vectors of the plant's sizes and ``t1_s > t0_s`` (the
         PlantRunner)."""
-        self.quiet_outputs = None
         h_s = t1_s - t0_s
+        quick = self._quick
+        if quick is not None and plant.linear() is quick[0] and plant.events() is quick[1]:
+            # The form and events of the last native step: its lookups, kept together.
+            step = quick[2].get(h_s)
+            if step is not None:
+                x_end = np.empty(quick[5])
+                y = np.empty(quick[6])
+                try:
+                    crossing = quick[7](step[1], step[0], x0, u, quick[3], x_end, quick[4], y)
+                except (BufferError, ValueError):
+                    crossing = -1  # not C-contiguous vectors of the plant's sizes
+                if crossing == 0:
+                    self.quiet_outputs = y.tolist() if quick[6] else None
+                    return x_end
+                if crossing == 1:
+                    self.quiet_outputs = None
+                    return None
+        self.quiet_outputs = None
         disc = self._last
         if disc is None or plant.linear() is not self._last_form:
             disc = self.discretisation(plant)
@@ -188,6 +208,8 @@ class ZohSolver:
             if crossing == 0:
                 if matrix.shape[0]:
                     self.quiet_outputs = y.tolist()
+                self._quick = (self._last_form, specs, self._steps, table, matrix,
+                               x0.shape[0], matrix.shape[0], native)
                 return x_end
         samples = self._sample_count(disc, h_s)
         if samples == 1:  # as in _segment: the one sample is propagate's end state
