@@ -18,6 +18,20 @@ from typing import Any
 from unicorn.unicorn_py3.unicorn import uclib
 
 _RETURNS_STATUS = ctypes.CFUNCTYPE(ctypes.c_int)
+# ctypes keeps its array types (``c_char * n``, which ``create_string_buffer`` and the
+# binding's ``mem_read`` make for every read) only as weak references, and a type lives
+# until the cyclic collector frees it: a run reading each new block's code (the cost
+# model, the access locator) then built a type per read, some 20 µs each.
+_CHAR_ARRAY_TYPES: list[type] = []
+CHAR_ARRAY_TYPES_KEPT_BYTES = 512
+
+
+def keep_char_array_types() -> None:
+    """Keep ``c_char * n`` alive for every even n up to CHAR_ARRAY_TYPES_KEPT_BYTES (the
+    sizes of Thumb code blocks), once per process (about 8 ms)."""
+    if not _CHAR_ARRAY_TYPES:
+        _CHAR_ARRAY_TYPES.extend(ctypes.c_char * n
+                                 for n in range(2, CHAR_ARRAY_TYPES_KEPT_BYTES + 1, 2))
 
 
 def address_of(function: Any) -> int:

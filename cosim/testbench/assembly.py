@@ -18,6 +18,7 @@ from cosim.iss.board import Board, BoardError, load_board
 from cosim.iss.elf import ElfError, ElfImage
 from cosim.iss.peripherals.factory import OPTIONS
 from cosim.iss.peripherals.gpio import GpioPort
+from cosim.iss.unicorn_calls import keep_char_array_types
 from cosim.sync.recording import RecordingError
 from cosim.sync.simulation import Simulation, WiringError
 from cosim.sync.uart_links import CaptureTx, ScriptedRx
@@ -183,6 +184,7 @@ def build_simulation(bench: Testbench, trace_names: list[str], *,
                              f"{', '.join(uart_names) or 'none'})")
             endpoints[stimulus.target].append(ScriptedRx([(stimulus.at_s, stimulus.value)]))
     period = bench.trace_period_s
+    keep_char_array_types()  # set-up once per process, not each run's block reads
     try:
         sim = Simulation(board, image, plant, wiring=bench.wiring, solver=solver,
                          console=console, clock_kind=clock_kind, trace=trace_names,
