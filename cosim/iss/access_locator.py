@@ -35,6 +35,13 @@ _NAMES = [f"r{i}" for i in range(13)] + ["sp", "lr"]
 _STORE_WIDTH_MASKS = {"str": 0xFFFFFFFF, "strb": 0xFF, "strh": 0xFFFF}
 
 
+# Decoded blocks by (address, code bytes), shared by every locator of the process: a
+# testbench run makes a new CPU, and capstone's decoding of each block that touches a
+# peripheral cost the 20 ms disk seek about 4 % of its first 2 ms. Keyed by content, so
+# changed code is decoded again.
+_DECODED_KEPT = 4096
+_decoded: dict[tuple[int, bytes], list[_MemoryOperand]] = {}
+
 _REGISTER_IDS = {name: UC_ARM_REG_R0 + i for i, name in enumerate(_NAMES[:13])}
 _REGISTER_IDS.update(sp=UC_ARM_REG_SP, lr=UC_ARM_REG_LR)
 
@@ -84,23 +91,33 @@ class AccessLocator:
         cached = self._operands.get(key)
         if cached is None:
             code = bytes(self._uc.mem_read(block.address, block.size_bytes))
-            cached = []
-            for address, _size, mnemonic, ops in self._md.disasm_lite(code, block.address):
-                match = _OPERAND.search(ops)
-                if match is None or not mnemonic.startswith(("ldr", "str", "ldm", "stm")):
-                    continue
-                base = _ALIASES.get(match["base"], match["base"])
-                index = _ALIASES.get(match["index"] or "", match["index"] or "")
-                is_store = mnemonic.startswith(("str", "stm"))
-                source = ops.split(",")[0].strip()
-                source = _ALIASES.get(source, source)
-                width = _STORE_WIDTH_MASKS.get(mnemonic.split(".")[0][:4])
-                checked_source = source if is_store and width and source in _NAMES else ""
-                cached.append(_MemoryOperand(address, base, int(match["imm"] or "0", 0), index,
-                                             int(match["shift"] or "0"), is_store,
-                                             checked_source, width or 0))
+            cached = _decoded.get((block.address, code))
+            if cached is None:
+                cached = self._decode(block.address, code)
+                if len(_decoded) >= _DECODED_KEPT:
+                    _decoded.pop(next(iter(_decoded)))
+                _decoded[(block.address, code)] = cached
             self._operands[key] = cached
         return cached
+
+    def _decode(self, block_address: int, code: bytes) -> list[_MemoryOperand]:
+        """The loads and stores of the Thumb ``code`` at ``block_address``, in order."""
+        decoded = []
+        for address, _size, mnemonic, ops in self._md.disasm_lite(code, block_address):
+            match = _OPERAND.search(ops)
+            if match is None or not mnemonic.startswith(("ldr", "str", "ldm", "stm")):
+                continue
+            base = _ALIASES.get(match["base"], match["base"])
+            index = _ALIASES.get(match["index"] or "", match["index"] or "")
+            is_store = mnemonic.startswith(("str", "stm"))
+            source = ops.split(",")[0].strip()
+            source = _ALIASES.get(source, source)
+            width = _STORE_WIDTH_MASKS.get(mnemonic.split(".")[0][:4])
+            checked_source = source if is_store and width and source in _NAMES else ""
+            decoded.append(_MemoryOperand(address, base, int(match["imm"] or "0", 0), index,
+                                          int(match["shift"] or "0"), is_store,
+                                          checked_source, width or 0))
+        return decoded
 
     def candidates(self, block: BlockCost, is_write: bool) -> list[_MemoryOperand]:
         """The block's stores (``is_write``) or loads the locator considers, in order."""
