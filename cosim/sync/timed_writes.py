@@ -90,7 +90,7 @@ class _ReplayFlags:
     def __init__(self, regions: dict[int, TimedWriteRegion], previous: Any) -> None:
         self._regions = regions
         self._previous = previous
-        self._pending = 0
+        self._pending = int(previous.replay_pending) if previous is not None else 0
 
     @property
     def replay_pending(self) -> int:
@@ -99,6 +99,10 @@ class _ReplayFlags:
 
     @replay_pending.setter
     def replay_pending(self, value: int) -> None:
+        # Only this setter writes the flags (every exception entry clears them: mostly
+        # nothing to do).
+        if value == self._pending:
+            return
         self._pending = value
         for region in self._regions.values():
             region.replay_pending = value

@@ -101,3 +101,23 @@ def test_every_native_path_off_gives_the_same_seek(
     for variable in ("COSIM_NATIVE_SERVO", "COSIM_NATIVE_TIMING", "COSIM_SHARED_ZOH"):
         monkeypatch.setenv(variable, "0")
     _assert_same_run(native, _seek())
+
+
+@pytest.mark.skipif(timing_library() is None, reason="_timedwrite is not built")
+def test_a_pending_replay_is_told_to_the_timed_write_regions(
+        firmware: Callable[[str, str], Path]) -> None:
+    from cosim.testbench.assembly import build_simulation
+    from cosim.testbench.runner import trace_names
+
+    firmware("hdd-m4f", "demos/disk_servo")
+    bench = load_testbench(LONG_SEEK, [])
+    sim, _captures = build_simulation(bench, trace_names(bench))
+    assert sim.timed_writes is not None
+    regions = list(sim.timed_writes._regions.values())
+    assert regions and all(region.replay_pending == 0 for region in regions)
+    mmio = sim.cpu.mmio
+    mmio.pending = (True, sim.devices["DAC0"].base + 4)
+    mmio.begin_replay()  # what a stop for a replay does: C must leave the access alone
+    assert all(region.replay_pending == 1 for region in regions)
+    mmio.cancel_replay()
+    assert all(region.replay_pending == 0 for region in regions)
