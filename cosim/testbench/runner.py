@@ -105,12 +105,14 @@ def run_in_slices(progress: ProgressCallback | None, variant: str) -> RunDriver:
     A slice's end is no synchronisation: the plant synchronises only at the end of the
     run, so the trace and every metric are those of one unbroken ``sim.run`` (a slice
     end recording a sample, and splitting the plant's integration there, would make them
-    depend on the slicing). The slices are the same with or without a progress callback
-    all the same.
+    depend on the slicing). Without a progress callback nobody looks between slices, so
+    the run is one slice: each slice end is an exact stop (about 5 % of a 20 ms disk
+    seek at 50 slices), and the results are the same bits either way.
     """
+    slices = PROGRESS_SLICES if progress is not None else 1
 
     def drive(sim: Simulation, end_cycles: int) -> RunResult:
-        step = max(1, end_cycles // PROGRESS_SLICES)
+        step = max(1, end_cycles // slices)
         while True:
             result = sim.run(until_cycles=min(end_cycles, sim.cycles + step), sync_plant=False)
             done = result.stop is not StopKind.CYCLE_LIMIT or sim.cycles >= end_cycles

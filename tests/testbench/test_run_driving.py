@@ -1,5 +1,6 @@
-"""run_variant sets the heap that exists before a run aside from the cyclic collector
-while the run goes (``COSIM_GC_FREEZE``), and gives it back afterwards, also on failure."""
+"""How run_variant drives a run: the heap that exists before it is set aside from the
+cyclic collector while it goes (``COSIM_GC_FREEZE``) and given back afterwards, also on
+failure; and without a progress callback the run is one slice."""
 
 from __future__ import annotations
 
@@ -47,3 +48,34 @@ def test_a_failing_run_unfreezes_the_heap(firmware: Callable[[str, str], Path]) 
     with pytest.raises(RuntimeError, match="gave up"):
         run_variant(load_testbench(BENCH, [("testbench.duration", "2 ms")]), driver=fail)
     assert gc.get_freeze_count() == 0
+
+
+class _CountingSim:
+    """Just enough of a Simulation for run_in_slices: counts its run() calls."""
+
+    def __init__(self) -> None:
+        self.cycles = 0
+        self.runs = 0
+        self.synced = 0
+
+    def run(self, *, until_cycles: int, sync_plant: bool) -> RunResult:
+        from cosim.iss.cpu import StopKind
+
+        assert not sync_plant
+        self.runs += 1
+        self.cycles = until_cycles
+        return RunResult(StopKind.CYCLE_LIMIT, None, until_cycles, 0, 0.0)
+
+    def sync_plant(self) -> None:
+        self.synced += 1
+
+
+def test_without_progress_the_run_is_one_slice() -> None:
+    from cosim.testbench.runner import PROGRESS_SLICES
+
+    quiet, watched = _CountingSim(), _CountingSim()
+    run_in_slices(None, "default")(quiet, 1000)  # type: ignore[arg-type]
+    seen: list[float] = []
+    run_in_slices(lambda _v, done: seen.append(done), "default")(watched, 1000)  # type: ignore[arg-type]
+    assert (quiet.runs, quiet.synced) == (1, 1)
+    assert watched.runs == PROGRESS_SLICES == len(seen) and watched.synced == 1
