@@ -6,8 +6,10 @@ sweep calls once per parameter set.
 
 from __future__ import annotations
 
+import gc
 import json
 import math
+import os
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -27,6 +29,7 @@ RunDriver = Callable[[Simulation, int], RunResult]  # runs the simulation to a c
 # Enough for the 30-character progress bar (and the sweep's deadline check): every slice
 # end stops the CPU at its exact cycle, which at 200 slices cost ~6 % of a 20 ms disk seek.
 PROGRESS_SLICES = 50
+_OFF_VALUES = ("0", "off", "no", "false")
 
 
 @dataclass(frozen=True)
@@ -102,12 +105,14 @@ def run_in_slices(progress: ProgressCallback | None, variant: str) -> RunDriver:
     A slice's end is no synchronisation: the plant synchronises only at the end of the
     run, so the trace and every metric are those of one unbroken ``sim.run`` (a slice
     end recording a sample, and splitting the plant's integration there, would make them
-    depend on the slicing). The slices are the same with or without a progress callback
-    all the same.
+    depend on the slicing). Without a progress callback nobody looks between slices, so
+    the run is one slice: each slice end is an exact stop (about 5 % of a 20 ms disk
+    seek at 50 slices), and the results are the same bits either way.
     """
+    slices = PROGRESS_SLICES if progress is not None else 1
 
     def drive(sim: Simulation, end_cycles: int) -> RunResult:
-        step = max(1, end_cycles // PROGRESS_SLICES)
+        step = max(1, end_cycles // slices)
         while True:
             result = sim.run(until_cycles=min(end_cycles, sim.cycles + step), sync_plant=False)
             done = result.stop is not StopKind.CYCLE_LIMIT or sim.cycles >= end_cycles
@@ -137,9 +142,21 @@ def run_variant(bench: Testbench, *, driver: RunDriver | None = None,
         instrument(sim)
     end_cycles = round(bench.duration_s * sim.board.clock_hz)
     drive = driver or run_in_slices(None, bench.variant)
-    started = time.perf_counter()
-    result = drive(sim, end_cycles)
-    wall_s = time.perf_counter() - started
+    # What exists before the run (the modules, earlier runs' records and garbage) is
+    # left out of the cyclic collector's passes while it runs: a full pass over that
+    # heap cost a 20 ms disk seek up to a third of its wall time. The run's own objects
+    # are collected as usual; the rest is collected after (COSIM_GC_FREEZE=0: not set
+    # aside).
+    freeze = os.environ.get("COSIM_GC_FREEZE", "1").strip().lower() not in _OFF_VALUES
+    if freeze:
+        gc.freeze()
+    try:
+        started = time.perf_counter()
+        result = drive(sim, end_cycles)
+        wall_s = time.perf_counter() - started
+    finally:
+        if freeze:
+            gc.unfreeze()
     run = RunRecord(testbench=bench, simulation=sim, result=result, wall_s=wall_s,
                     console="".join(console),
                     uart_output={name: capture.data for name, capture in captures.items()})

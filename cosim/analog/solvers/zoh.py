@@ -13,6 +13,8 @@ values are the same bits, so where a crossing is found does not change.
 from __future__ import annotations
 
 import math
+import os
+from typing import Any
 
 import numpy as np
 
@@ -24,7 +26,7 @@ from cosim.analog.solvers.events import (
     advance_with_events,
     compile_affine_scan,
 )
-from cosim.analog.solvers.zoh_discretisation import ZohDiscretisation
+from cosim.analog.solvers.zoh_discretisation import ZohDiscretisation, shared_discretisation
 from cosim.analog.solvers.zoh_native import (
     NO_OUTPUTS,
     NativeAdvance,
@@ -40,6 +42,7 @@ _SAMPLES_PER_FASTEST_TIME_CONSTANT = 2.0
 # Linear forms whose discretisation is kept: a plant with two bridges, friction and stop
 # modes switches among about 50 (each costs ~130 µs to rebuild, a few kB to keep).
 _FORMS_KEPT = 64
+_OFF_VALUES = ("0", "off", "no", "false")
 # Compiled affine event sets kept (one per plant mode, typically).
 _EVENT_SETS_KEPT = 64
 
@@ -55,13 +58,20 @@ class ZohSolver:
     ``native`` (default: when built and not switched off, see
     :mod:`cosim.analog.solvers.zoh_native`) takes a quiet synchronisation of a plant with
     affine events in one C call; None lets the environment decide.
+
+    ``shared`` takes each form's discretisation from the process-wide cache
+    (:func:`~cosim.analog.solvers.zoh_discretisation.shared_discretisation`, by content);
+    False builds private ones; None (default) shares unless ``COSIM_SHARED_ZOH=0``. The
+    results are the same bits either way.
     """
 
     def __init__(self, *, cache_size: int = 256, fast_path: bool = True,
                  max_condition: float = 1e3, max_event_samples: int = 64,
                  event_time_tolerance_s: float = 1e-15, max_events: int = 10_000,
-                 native: bool | None = None) -> None:
+                 native: bool | None = None, shared: bool | None = None) -> None:
         self.cache_size = cache_size
+        self.shared = shared if shared is not None else \
+            os.environ.get("COSIM_SHARED_ZOH", "1").strip().lower() not in _OFF_VALUES
         self.fast_path = fast_path
         self.max_condition = max_condition
         self.max_event_samples = max_event_samples
@@ -88,6 +98,8 @@ class ZohSolver:
         # [C D] of each form whose outputs the native step computes (NO_OUTPUTS: it does not).
         self._output_matrices: dict[int, tuple[LinearForm, np.ndarray]] = {}
         self._last_outputs_matrix: np.ndarray | None = None
+        # (form, events, steps, table, [C D], n, p, native) of the last native quiet step.
+        self._quick: tuple[Any, ...] | None = None
         self.quiet_outputs: list[float] | None = None
         """The plant's outputs at the state the last ``advance_quiet`` returned, when the
         native step computed them (units of ``plant.outputs``), else None."""
@@ -106,9 +118,9 @@ class ZohSolver:
             if form.A.shape != (n, n) or form.B.shape != (n, m):
                 raise SolverError(f"{type(plant).__name__}.linear(): A{form.A.shape} and "
                                   f"B{form.B.shape} do not match {n} states, {m} inputs")
-            entry = (form, ZohDiscretisation(form, cache_size=self.cache_size,
-                                             fast_path=self.fast_path,
-                                             max_condition=self.max_condition))
+            build = shared_discretisation if self.shared else ZohDiscretisation
+            entry = (form, build(form, cache_size=self.cache_size, fast_path=self.fast_path,
+                                 max_condition=self.max_condition))
             if len(self._forms) >= _FORMS_KEPT:
                 self._forms.pop(next(iter(self._forms)))
             self._forms[id(form)] = entry
@@ -144,8 +156,25 @@ class ZohSolver:
         equal to rounding, which also sets ``quiet_outputs``. For a caller that passes
         C-contiguous float vectors of the plant's sizes and ``t1_s > t0_s`` (the
         PlantRunner)."""
-        self.quiet_outputs = None
         h_s = t1_s - t0_s
+        quick = self._quick
+        if quick is not None and plant.linear() is quick[0] and plant.events() is quick[1]:
+            # The form and events of the last native step: its lookups, kept together.
+            step = quick[2].get(h_s)
+            if step is not None:
+                x_end = np.empty(quick[5])
+                y = np.empty(quick[6])
+                try:
+                    crossing = quick[7](step[1], step[0], x0, u, quick[3], x_end, quick[4], y)
+                except (BufferError, ValueError):
+                    crossing = -1  # not C-contiguous vectors of the plant's sizes
+                if crossing == 0:
+                    self.quiet_outputs = y.tolist() if quick[6] else None
+                    return x_end
+                if crossing == 1:
+                    self.quiet_outputs = None
+                    return None
+        self.quiet_outputs = None
         disc = self._last
         if disc is None or plant.linear() is not self._last_form:
             disc = self.discretisation(plant)
@@ -179,6 +208,8 @@ class ZohSolver:
             if crossing == 0:
                 if matrix.shape[0]:
                     self.quiet_outputs = y.tolist()
+                self._quick = (self._last_form, specs, self._steps, table, matrix,
+                               x0.shape[0], matrix.shape[0], native)
                 return x_end
         samples = self._sample_count(disc, h_s)
         if samples == 1:  # as in _segment: the one sample is propagate's end state
@@ -191,10 +222,15 @@ class ZohSolver:
         return None if scan(x0.tolist(), rows, u.tolist()) else x_end
 
     def _native_step(self, disc: ZohDiscretisation, h_s: float) -> tuple[int, np.ndarray]:
-        """(samples, stacked matrices) of an interval of ``h_s`` (s), kept for ``disc``."""
-        if self._steps_of is not disc or len(self._steps) >= self.cache_size:
-            self._steps.clear()  # another mode, or as many lengths as the LRU keeps
+        """(samples, stacked matrices) of an interval of ``h_s`` (s), kept with ``disc``."""
+        if self._steps_of is not disc:  # another mode: its own lengths
+            self._steps = disc.native_steps.setdefault(self.max_event_samples, {})
             self._steps_of = disc
+            step = self._steps.get(h_s)
+            if step is not None:
+                return step
+        if len(self._steps) >= self.cache_size:
+            self._steps.clear()  # as many lengths as the LRU keeps
         samples = self._sample_count(disc, h_s)
         step = self._steps[h_s] = (samples, disc.stacked_matrices(h_s, samples))
         return step

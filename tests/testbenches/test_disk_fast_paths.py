@@ -1,0 +1,123 @@
+"""The 20,000-track seek with each of the disk's fast paths on and off gives the same run,
+bit for bit: the servo demodulator's registers served in C (``COSIM_NATIVE_SERVO``), the
+DAC's DR writes timed in C (``COSIM_NATIVE_TIMING``) and the ZOH discretisations shared
+across runs by content (``COSIM_SHARED_ZOH``).
+
+(The native ZOH step itself is compared with numpy's, to rounding, in
+test_disk_native.py.)"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim.analog.solvers import zoh_discretisation
+from cosim.iss.peripherals.servo_demod import native_library
+from cosim.sync.timed_writes import timing_library
+from cosim.testbench import load_testbench, run_variant
+from cosim.testbench.record import RunRecord
+
+ROOT = Path(__file__).resolve().parents[2]
+LONG_SEEK = ROOT / "testbenches" / "disk_seek_long.toml"
+UNTIMED = ("wall_time_s", "real_time_factor")
+
+
+def _seek() -> RunRecord:
+    return run_variant(load_testbench(LONG_SEEK, []))
+
+
+def _assert_same_run(a: RunRecord, b: RunRecord) -> None:
+    sa, sb = a.simulation, b.simulation
+    assert (sa.cycles, sa.cpu.instructions) == (sb.cycles, sb.cpu.instructions)
+    assert sa.runner is not None and sb.runner is not None
+    assert sa.runner.events == sb.runner.events
+    assert sa.runner.syncs == sb.runner.syncs
+    assert np.array_equal(sa.runner.state, sb.runner.state)
+    assert {k: v for k, v in a.metrics.items() if k not in UNTIMED} == \
+        {k: v for k, v in b.metrics.items() if k not in UNTIMED}
+    assert sa.trace.names() == sb.trace.names()
+    for name in sa.trace.names():
+        assert np.array_equal(sa.trace.get(name).ticks(), sb.trace.get(name).ticks()), name
+        assert np.array_equal(sa.trace.get(name).values(), sb.trace.get(name).values()), name
+    assert sa.devices["SERVO0"].samples == sb.devices["SERVO0"].samples
+    assert sa.devices["DAC0"].writes == sb.devices["DAC0"].writes
+
+
+@pytest.mark.skipif(native_library() is None, reason="_servoregs is not built")
+def test_servo_registers_in_c_give_the_same_seek(
+        monkeypatch: pytest.MonkeyPatch, firmware: Callable[[str, str], Path]) -> None:
+    firmware("hdd-m4f", "demos/disk_servo")
+    native = _seek()
+    registers = native.simulation.devices["SERVO0"].registers  # type: ignore[attr-defined]
+    # Four accesses a mark (SR read and clear, TRACK, PES) never reached Python.
+    assert registers.native_accesses >= 4 * native.simulation.devices["SERVO0"].count - 8
+    monkeypatch.setenv("COSIM_NATIVE_SERVO", "0")
+    python = _seek()
+    assert python.simulation.devices["SERVO0"].registers.native_accesses == 0  # type: ignore[attr-defined]
+    _assert_same_run(native, python)
+
+
+def test_shared_discretisations_give_the_same_seek(
+        monkeypatch: pytest.MonkeyPatch, firmware: Callable[[str, str], Path]) -> None:
+    firmware("hdd-m4f", "demos/disk_servo")
+    zoh_discretisation._shared.clear()
+    first = _seek()    # builds the shared discretisations
+    second = _seek()   # takes them, with their matrices, as built by the first run
+    monkeypatch.setenv("COSIM_SHARED_ZOH", "0")
+    private = _seek()
+    assert first.simulation.runner is not None
+    assert first.simulation.runner.solver.shared
+    assert private.simulation.runner is not None
+    assert not private.simulation.runner.solver.shared
+    _assert_same_run(first, second)
+    _assert_same_run(first, private)
+
+
+@pytest.mark.skipif(timing_library() is None, reason="_timedwrite is not built")
+def test_dac_writes_timed_in_c_give_the_same_seek(
+        monkeypatch: pytest.MonkeyPatch, firmware: Callable[[str, str], Path]) -> None:
+    firmware("hdd-m4f", "demos/disk_servo")
+    native = _seek()
+    timed = native.simulation.timed_writes
+    assert timed is not None
+    in_c, _in_python = timed.counts()
+    # Every DR write of the servo loop but the very first ones was timed in C.
+    assert in_c >= len(native.simulation.devices["DAC0"].writes) - 2 > 300
+    monkeypatch.setenv("COSIM_NATIVE_TIMING", "0")
+    python = _seek()
+    assert python.simulation.timed_writes is None
+    _assert_same_run(native, python)
+
+
+def test_every_native_path_off_gives_the_same_seek(
+        monkeypatch: pytest.MonkeyPatch, firmware: Callable[[str, str], Path]) -> None:
+    """With all of them off at once (the plant's native ZOH step stays on: it is compared
+    with numpy's in test_disk_native.py, to rounding)."""
+    firmware("hdd-m4f", "demos/disk_servo")
+    native = _seek()
+    for variable in ("COSIM_NATIVE_SERVO", "COSIM_NATIVE_TIMING", "COSIM_SHARED_ZOH"):
+        monkeypatch.setenv(variable, "0")
+    _assert_same_run(native, _seek())
+
+
+@pytest.mark.skipif(timing_library() is None, reason="_timedwrite is not built")
+def test_a_pending_replay_is_told_to_the_timed_write_regions(
+        firmware: Callable[[str, str], Path]) -> None:
+    from cosim.testbench.assembly import build_simulation
+    from cosim.testbench.runner import trace_names
+
+    firmware("hdd-m4f", "demos/disk_servo")
+    bench = load_testbench(LONG_SEEK, [])
+    sim, _captures = build_simulation(bench, trace_names(bench))
+    assert sim.timed_writes is not None
+    regions = list(sim.timed_writes._regions.values())
+    assert regions and all(region.replay_pending == 0 for region in regions)
+    mmio = sim.cpu.mmio
+    mmio.pending = (True, sim.devices["DAC0"].base + 4)
+    mmio.begin_replay()  # what a stop for a replay does: C must leave the access alone
+    assert all(region.replay_pending == 1 for region in regions)
+    mmio.cancel_replay()
+    assert all(region.replay_pending == 0 for region in regions)
