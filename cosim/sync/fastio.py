@@ -141,6 +141,8 @@ class FastIo:
         self.dacs: list[Dac] = []
         cpu.mmio.native = state
         cpu.mmio.forget_native_code = self.forget_code
+        # A plan holds the cycle of each access inside its block: it goes with the cost.
+        cpu.clock.costs.on_change(self.forget_code)
         scheduler = cpu.scheduler
         state.sequence_counter = ctypes.addressof(scheduler.sequence_counter)
         self._kept.append(scheduler.sequence_counter)

@@ -141,20 +141,8 @@ class TimedWrites:
         self._kept: list[Any] = [cpu.clock.state]
         self._plan_callback = _PLAN(self._plan)
         clock = cpu.clock
-        # The plans hold block costs: they go when a cost may change.
-        costs = clock.costs
-        seed, clear = costs.seed, costs.clear
-
-        def seeded(cost: Any) -> None:
-            seed(cost)
-            self.forget_plans()
-
-        def cleared() -> None:
-            clear()
-            self.forget_plans()
-
-        costs.seed = seeded  # type: ignore[method-assign]
-        costs.clear = cleared  # type: ignore[method-assign]
+        # The plans hold block costs: they go when a cost changes.
+        clock.costs.on_change(self.forget_plans)
         mmio = cpu.mmio
         forget = mmio.forget_native_code
 
