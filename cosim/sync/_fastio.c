@@ -197,6 +197,15 @@ void fio_forget_plans(fio_state *s)
     memset(s->plans, 0, FIO_PLAN_SLOTS * sizeof(fio_plan));
 }
 
+/* How many blocks have a plan (tests). */
+uint32_t fio_plan_count(const fio_state *s)
+{
+    uint32_t count = 0;
+    for (uint32_t k = 0; k < FIO_PLAN_SLOTS; k++)
+        count += s->plans[k].count != 0;
+    return count;
+}
+
 /* --- the plant ------------------------------------------------------------------- */
 
 static const double *m_for(fio_state *s, uint64_t delta)

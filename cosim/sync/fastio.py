@@ -268,6 +268,10 @@ class FastIo:
         except BaseException:  # the access then goes to Python, which reports it
             return -1
 
+    def plan_count(self) -> int:
+        """How many blocks have an access plan in C (each direction counts once)."""
+        return int(self._lib.fio_plan_count(ctypes.addressof(self.state)))
+
     def counts(self) -> tuple[int, int]:
         """(accesses served natively, accesses passed to Python) on the served pages."""
         return int(self.state.native_accesses), int(self.state.python_accesses)

@@ -92,6 +92,8 @@ def fastio_library() -> ctypes.CDLL | None:
         library.fio_free.argtypes = (pointer,)
         library.fio_dac_free.argtypes = (pointer,)
         library.fio_forget_plans.argtypes = (pointer,)
+        library.fio_plan_count.argtypes = (pointer,)
+        library.fio_plan_count.restype = ctypes.c_uint32
         library.fio_set_plan.argtypes = (pointer, *(ctypes.c_uint32,) * 7, pointer)
         library.fio_complete_due.argtypes = (pointer,)
         library.fio_adc_free.argtypes = (pointer,)

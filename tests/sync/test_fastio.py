@@ -275,3 +275,24 @@ def test_a_run_stopped_while_a_conversion_ends_in_c(monkeypatch: pytest.MonkeyPa
                 == stopped["1"]
     assert stopped["1"] == stopped["plant"]
     assert stopped["1"][1] == 3  # the fourth conversion has not ended yet
+
+
+def test_a_changed_block_cost_drops_the_access_plans(
+        monkeypatch: pytest.MonkeyPatch, control_loop: Path) -> None:
+    # A plan holds each access's cycle inside its block, from the block's cost; a cost
+    # seeded in another context (a block resumed mid-way) must not meet a stale plan.
+    monkeypatch.setenv(FASTIO_ENV_VAR, "1")
+    sim = Simulation("generic-m3", control_loop, RlcLowPass(), wiring=LOOP_WIRING,
+                     console=lambda _text: None)
+    sim.run(until_s=0.002, sync_plant=False)
+    fastio, costs = sim.fastio, sim.cpu.clock.costs
+    assert fastio is not None and fastio.plan_count() > 0
+    planned = next(cost for cost in costs._costs.values() if cost.instructions > 1)
+    costs.seed(planned)  # the same cost: the plans stand
+    assert fastio.plan_count() > 0
+    costs.seed(replace(planned, cycles=planned.cycles + 1))
+    assert fastio.plan_count() == 0
+    sim.cpu.clock.forget_costs()  # back to the model's costs: the run continues exactly
+    sim.run(until_s=0.02)
+    assert fastio.plan_count() > 0
+    assert _observed(sim) == _observed(_loop(monkeypatch, "1", control_loop))
