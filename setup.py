@@ -48,6 +48,15 @@ setup(
             optional=True,  # without a compiler the plant and peripherals stay in Python
         ),
         Extension(
+            "cosim.sync._fastgpio",
+            sources=["cosim/sync/_fastgpio.c"],
+            depends=["cosim/analog/native/_dopri.c"],  # included: the same DOPRI5 code
+            # The flags of _dopri: the same roundings as the Python stepper runner.
+            extra_compile_args=["-O2", "-std=c99", "-ffp-contract=off", "-fno-fast-math"],
+            libraries=["m"],
+            optional=True,  # without a compiler GPIO writes and the stepper stay in Python
+        ),
+        Extension(
             "cosim.iss._fastreturn",
             sources=["cosim/iss/_fastreturn.c"],
             extra_compile_args=["-O3", "-std=c99"],

@@ -15,6 +15,7 @@ Periodic samples need ``trace_period_s``; each costs one stop of the CPU.
 
 from __future__ import annotations
 
+import ctypes
 import operator
 import struct
 from collections.abc import Callable, Sequence
@@ -26,6 +27,7 @@ from cosim.iss.cpu import Cpu
 from cosim.iss.peripherals.device import RegisterDevice
 from cosim.iss.peripherals.gpio import GpioPort
 from cosim.iss.system.exception_state import FIRST_EXTERNAL, exception_name
+from cosim.iss.unicorn_calls import MEM_READ, engine_handle
 from cosim.sync.plant_runner import PlantRunner
 from cosim.sync.trace import Channel, ChannelSpec, RealChannelGroup, SignalKind, Trace
 
@@ -58,8 +60,9 @@ class Recorder:
         self._select: Callable[[list[float]], Sequence[float]] | None = None
         self._irq_channels: dict[int, Channel] = {}
         self._all_irqs = False
-        self._sampled: list[_Sampled] = []
-        self.paused = False  # a debugger's `monitor trace off`: plant samples stop
+        self._sampled: list[_Sampled] = []  # reg.*: read at their cycle
+        self._memory = FirmwareVariables(cpu)  # fw.*: read together
+        self._paused = False
 
     def add(self, name: str) -> None:
         """Record ``name`` (see the module docstring for the forms)."""
@@ -72,14 +75,42 @@ class Recorder:
         adders[kind](rest)
 
     @property
+    def paused(self) -> bool:
+        """A debugger's `monitor trace off`: plant samples stop (those a native path
+        logged before are recorded first)."""
+        return self._paused
+
+    @paused.setter
+    def paused(self, value: bool) -> None:
+        self._trace.settle()
+        self._paused = value
+
+    @property
     def needs_sampling(self) -> bool:
         """True when some channel is sampled periodically."""
-        return bool(self._sampled)
+        return bool(self._sampled) or bool(self._memory.channels)
+
+    @property
+    def memory_only(self) -> bool:
+        """True when every periodic channel is a firmware variable (``fw.*``), whose value
+        only the core's own execution changes."""
+        return not self._sampled
 
     def sample(self, cycle: int) -> None:
         """Record every periodically sampled channel at ``cycle``."""
         for sampled in self._sampled:
             sampled.channel.record(cycle, sampled.read(cycle))
+        memory = self._memory
+        if memory.channels:
+            for channel, value in zip(memory.channels, memory.read(), strict=True):
+                channel.record(cycle, value)
+
+    def sample_held(self, ticks: range) -> None:
+        """Record the firmware variables, as they are now, at every tick of ``ticks``
+        (ticks at which memory was as it is now: the core slept since)."""
+        memory = self._memory
+        for channel, value in zip(memory.channels, memory.read(), strict=True):
+            channel.record_held(ticks, value)
 
     # --- the kinds ----------------------------------------------------------------
 
@@ -104,12 +135,22 @@ class Recorder:
             self._select = (lambda values: (pick(values),)) if len(indices) == 1 else pick
 
     def _record_plant(self, cycle: int) -> None:
+        # Reads only the outputs at the commit: a native runner may call it later.
         assert self._runner is not None
-        if self.paused:
+        if self._paused:
             return
         values = self._runner.output_values()
         select = self._select
         self._plant_group.record(cycle, values if select is None else select(values))
+
+    def record_plant_block(self, ticks: Sequence[int], outputs: Sequence[float],
+                           stride: int) -> None:
+        """What ``_record_plant`` records at each commit of a block: commit k at
+        ``ticks[k]`` with every plant output at ``outputs[k * stride:(k + 1) * stride]``."""
+        if self._paused:
+            return
+        columns = [outputs[index::stride] for index, _ in self._plant_channels]
+        self._plant_group.record_block(ticks, columns)
 
     def _add_pin(self, pin_name: str) -> None:
         port_name, _, pin_text = pin_name.rpartition(".")
@@ -124,6 +165,7 @@ class Recorder:
             if changed_pin == pin:
                 channel.record(cycle, int(level))
 
+        observe.foldable_pins = 1 << pin  # type: ignore[attr-defined]  # (GpioPort)
         port.observers.append(observe)
 
     def _add_irq(self, which: str) -> None:
@@ -174,18 +216,63 @@ class Recorder:
         if image is None or not image.has_symbol(symbol):
             raise RecordingError(f"trace name 'fw.{symbol_spec}': the firmware has no symbol "
                                  f"{symbol!r}")
-        address = image.address_of(symbol)
-        uc = self._cpu.uc
         if kind == "f32":
             spec = ChannelSpec(f"fw.{symbol}", SignalKind.REAL)
-
-            def read(_cycle: int) -> float | int:
-                return float(struct.unpack("<f", bytes(uc.mem_read(address, 4)))[0])
         elif kind == "":
             spec = ChannelSpec(f"fw.{symbol}", SignalKind.INTEGER, width_bits=32)
-
-            def read(_cycle: int) -> float | int:
-                return int.from_bytes(bytes(uc.mem_read(address, 4)), "little")
         else:
             raise RecordingError(f"trace name 'fw.{symbol_spec}': type must be :f32 or none")
-        self._sampled.append(_Sampled(self._trace.channel(spec), read))
+        self._memory.add(self._trace.channel(spec), image.address_of(symbol), kind == "f32")
+
+
+class FirmwareVariables:
+    """The ``fw.*`` variables of a trace, read from guest memory in one call when they lie
+    close together (a sample reads several; each call through the binding costs as much
+    as the rest of the sample)."""
+
+    SPAN_BYTES = 256  # read as one range up to this size, else one by one
+
+    def __init__(self, cpu: Cpu) -> None:
+        self._uc = cpu.uc
+        self._handle = engine_handle(cpu.uc)
+        self.channels: list[Channel] = []
+        self._fields: list[tuple[int, bool]] = []  # (address, float32)
+        self._base = -1  # the start of the range read at once; -1: one by one
+        self._buffer = ctypes.create_string_buffer(4)
+        self._offsets: list[tuple[int, bool]] = []
+        self._base_arg = self._size_arg = ctypes.c_uint64(0)
+
+    def add(self, channel: Channel, address: int, is_float: bool) -> None:
+        """Read ``channel``'s 32-bit word at ``address`` (an IEEE float32 if ``is_float``,
+        else unsigned) at every sample."""
+        self.channels.append(channel)
+        self._fields.append((address, is_float))
+        low = min(a for a, _ in self._fields)
+        high = max(a for a, _ in self._fields) + 4
+        self._base = low if high - low <= self.SPAN_BYTES else -1
+        self._buffer = ctypes.create_string_buffer(high - low if self._base >= 0 else 4)
+        self._offsets = [(a - low, f) for a, f in self._fields]
+        # ctypes arguments made once: MEM_READ converts nothing.
+        self._base_arg = ctypes.c_uint64(low)
+        self._size_arg = ctypes.c_uint64(len(self._buffer))
+
+    def read(self) -> list[float | int]:
+        """Every variable's present value, in the order added."""
+        if self._base >= 0:
+            buffer = self._buffer
+            if MEM_READ(self._handle, self._base_arg, buffer, self._size_arg) == 0:
+                raw = buffer.raw
+                return [_F32.unpack_from(raw, offset)[0] if is_float
+                        else _U32.unpack_from(raw, offset)[0]
+                        for offset, is_float in self._offsets]
+        values: list[float | int] = []
+        for address, is_float in self._fields:  # (raises the binding's error if unmapped)
+            raw = bytes(self._uc.mem_read(address, 4))
+            values.append(_F32.unpack(raw)[0] if is_float else _U32.unpack(raw)[0])
+        return values
+
+
+_F32, _U32 = struct.Struct("<f"), struct.Struct("<I")
+
+
+Recorder._record_plant.foldable = True  # type: ignore[attr-defined]  # (NativeStepperRunner)

@@ -19,11 +19,14 @@ from cosim.iss.peripherals.device import RegisterDevice
 from cosim.iss.peripherals.factory import build_peripherals, port_names
 from cosim.iss.peripherals.gpio import GpioPort
 from cosim.iss.peripherals.uart import Uart
+from cosim.sync.fastgpio import fast_gpio_for
 from cosim.sync.fastio import fast_io_for
 from cosim.sync.native_plant import make_runner
+from cosim.sync.native_stepper import make_stepper_runner
 from cosim.sync.plant_runner import PlantRunner
 from cosim.sync.ports import PlantInputPort, PlantOutputPort
 from cosim.sync.recording import Recorder, RecordingError
+from cosim.sync.sampling import PeriodicSampler
 from cosim.sync.trace import Trace
 
 EVENT_PREFIX = "event:"
@@ -70,30 +73,44 @@ class Simulation:
 
             chosen = solver if solver is not None and not isinstance(solver, str) else \
                 choose_solver(plant, solver)
-            self.runner = make_runner(plant, chosen, self.board.clock_hz, self.cpu.scheduler,
-                                      lookahead_cycles=round(lookahead_s * self.board.clock_hz))
+            lookahead_cycles = round(lookahead_s * self.board.clock_hz)
+            self.runner = make_stepper_runner(
+                plant, chosen, self.board.clock_hz, self.cpu.scheduler,
+                lookahead_cycles=lookahead_cycles) or make_runner(
+                plant, chosen, self.board.clock_hz, self.cpu.scheduler,
+                lookahead_cycles=lookahead_cycles)
         self.wiring = dict(wiring or {})
         ports, event_wiring = self._resolve_wiring()
         self.devices: dict[str, RegisterDevice] = build_peripherals(
             self.board, self.cpu.scheduler, self.cpu.scs.state.pend, ports)
         self.fastio = fast_io_for(self.cpu, self.runner)
+        self.fastgpio = fast_gpio_for(self.cpu, self.runner)
         for device in self.devices.values():
             if self.fastio is not None:
                 self.fastio.serve(device)
-        native_pages = self.fastio.native_pages if self.fastio is not None else None
+            if self.fastgpio is not None:
+                self.fastgpio.serve(device)
+        native_pages = self.fastio.native_pages if self.fastio is not None else \
+            self.fastgpio.native_pages if self.fastgpio is not None else None
         for device in self.devices.values():
             self.cpu.attach(device, native_pages)
         self._connect_events(event_wiring)
         self._connect_uarts(uart or {})
+        if self.fastgpio is not None:
+            self.trace.add_settler(self.fastgpio.flush)
         self.recorder = Recorder(self.trace, self.cpu, self.devices, self.runner, plant)
         for name in trace:
             self.recorder.add(name)
         self._sample_period_cycles = 0
+        self._sampler: PeriodicSampler | None = None
         self._start_hooks: list[Callable[[], None]] = []
         if self.recorder.needs_sampling:
             if trace_period_s is None or trace_period_s <= 0:
                 raise RecordingError("tracing reg.* or fw.* names needs trace_period_s > 0")
             self._sample_period_cycles = max(1, round(trace_period_s * self.board.clock_hz))
+            sampler = self._sampler = PeriodicSampler(self.recorder, self.cpu,
+                                                      self._sample_period_cycles)
+            self.trace.add_settler(lambda: sampler.catch_up(self.cpu.cycles))
         self._plant_sample_cycles = 0
         if plant_sample_period_s is not None and self.runner is not None:
             if plant_sample_period_s <= 0:
@@ -178,8 +195,8 @@ class Simulation:
         if self.runner is not None:
             self.runner.reset()
             self.runner.schedule_lookahead(0)
-        if self._sample_period_cycles:
-            self._every(0, self._sample_period_cycles, self.recorder.sample, "trace sample")
+        if self._sampler is not None:
+            self._sampler.start(0)
         if self.runner is not None and self._plant_sample_cycles:
             # A synchronisation is what records the plant's outputs.
             self._every(self._plant_sample_cycles, self._plant_sample_cycles,
@@ -218,6 +235,8 @@ class Simulation:
         if until_s is not None:
             until_cycles = round(until_s * self.board.clock_hz)
         result = self.cpu.run(until_cycles=until_cycles)
+        if self._sampler is not None:
+            self._sampler.catch_up(self.cpu.cycles)
         if sync_plant:
             self.sync_plant()
         return result

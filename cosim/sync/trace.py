@@ -13,13 +13,14 @@ Digital levels are 0, 1 or ``DIGITAL_X`` (-1, unknown). Integer channels take va
 from __future__ import annotations
 
 import enum
+import itertools
 import json
 import os
 import re
 import zipfile
 from array import array
 from bisect import bisect_right
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -94,6 +95,12 @@ class Channel:
         """Append ``value`` at ``tick`` (simulation ticks, >= 0, never decreasing)."""
         raise NotImplementedError
 
+    def record_held(self, ticks: range, value: float | int) -> None:
+        """``value`` at every tick of ``ticks`` (increasing), exactly as a ``record`` call
+        per tick would store it."""
+        for tick in ticks:
+            self.record(tick, value)
+
     def _reject_tick(self, tick: int) -> None:
         raise ValueError(
             f"channel {self.spec.name!r}: tick {tick} is before tick {self._last_tick}; "
@@ -160,7 +167,19 @@ class _RealChannel(Channel):
         self._last_tick = tick
 
 
-class _DigitalChannel(Channel):
+class _ChangesChannel(Channel):
+    """A channel that keeps changes only: a held value needs its first and last tick."""
+
+    __slots__ = ()
+
+    def record_held(self, ticks: range, value: float | int) -> None:
+        """``value`` at every tick of ``ticks`` (increasing): a repeat stores nothing."""
+        if len(ticks):
+            self.record(ticks[0], value)
+            self.record(ticks[-1], value)
+
+
+class _DigitalChannel(_ChangesChannel):
     __slots__ = ()
 
     def record(self, tick: int, value: float | int) -> None:
@@ -185,7 +204,7 @@ class _DigitalChannel(Channel):
         self._last_value = value
 
 
-class _IntegerChannel(Channel):
+class _IntegerChannel(_ChangesChannel):
     __slots__ = ("_hi", "_lo")
 
     def __init__(self, spec: ChannelSpec) -> None:
@@ -246,6 +265,24 @@ class RealChannelGroup:
             channel._ticks.append(tick)
             channel._last_tick = tick
 
+    def record_block(self, ticks: Sequence[int], columns: Sequence[Sequence[float]]) -> None:
+        """``record(ticks[k], [column[k] for column in columns])`` for every k, in one call
+        per channel (``ticks`` non-decreasing ints; one column per channel)."""
+        if len(columns) != len(self._channels):
+            raise ValueError(f"{len(columns)} columns for {len(self._channels)} channels")
+        if not len(ticks):
+            return
+        if any(b < a for a, b in itertools.pairwise(ticks)):
+            raise ValueError("ticks must be non-decreasing")
+        for channel, column in zip(self._channels, columns, strict=True):
+            if len(column) != len(ticks):
+                raise ValueError(f"{len(column)} values for {len(ticks)} ticks")
+            if ticks[0] < channel._last_tick:
+                channel._reject_tick(ticks[0])
+            channel._values.extend(column)
+            channel._ticks.extend(ticks)
+            channel._last_tick = ticks[-1]
+
 
 _CHANNEL_CLASSES: dict[SignalKind, type[Channel]] = {
     SignalKind.REAL: _RealChannel,
@@ -262,6 +299,18 @@ class Trace:
             raise ValueError(f"tick_hz must be positive, not {tick_hz}")
         self.tick_hz = int(tick_hz)
         self._channels: dict[str, Channel] = {}  # in creation order, which outputs keep
+        # Called before anyone reads: producers that log natively record what they hold.
+        self._settlers: list[Callable[[], None]] = []
+
+    def add_settler(self, settle: Callable[[], None]) -> None:
+        """Call ``settle()`` before every read of the samples (a native path that logs
+        samples records them into their channels then)."""
+        self._settlers.append(settle)
+
+    def settle(self) -> None:
+        """Have every producer record the samples it still holds."""
+        for settle in self._settlers:
+            settle()
 
     def channel(self, spec: ChannelSpec) -> Channel:
         """The channel for ``spec``, created on first use; a different spec for a name fails."""
@@ -274,6 +323,7 @@ class Trace:
 
     def get(self, name: str) -> Channel:
         """The channel called ``name``; KeyError lists the known names."""
+        self.settle()
         try:
             return self._channels[name]
         except KeyError:
@@ -290,6 +340,7 @@ class Trace:
 
     def channels(self) -> list[Channel]:
         """Channels in creation order."""
+        self.settle()
         return list(self._channels.values())
 
     def __contains__(self, name: object) -> bool:
@@ -301,6 +352,7 @@ class Trace:
 
     def to_arrays(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """Name -> (time in seconds, values) for every channel."""
+        self.settle()
         return {
             name: (self.seconds(ch.ticks()), ch.values()) for name, ch in self._channels.items()
         }
@@ -309,6 +361,7 @@ class Trace:
 
     def write_npz(self, path: str | os.PathLike[str]) -> Path:
         """Arrays ``<name>__tick``, ``<name>__value``, ``tick_hz`` and the specs as JSON."""
+        self.settle()
         specs = [{**asdict(ch.spec), "kind": ch.spec.kind.value} for ch in self._channels.values()]
         arrays: dict[str, np.ndarray] = {
             "tick_hz": np.array(self.tick_hz, dtype=np.int64),
@@ -345,6 +398,7 @@ class Trace:
         Order is by tick, then channel creation order, then recording order, so files
         written from the same trace are identical.
         """
+        self.settle()
         chans = list(self._channels.values())
         counts = [len(ch) for ch in chans]
         ticks = np.concatenate([ch.ticks() for ch in chans] or [np.empty(0, np.int64)])
@@ -357,6 +411,7 @@ class Trace:
 
     def write_csv(self, path: str | os.PathLike[str]) -> Path:
         """Long format, one row per sample: ``time_s,tick,signal,value``."""
+        self.settle()
         chans = list(self._channels.values())
         text_values = [[format_value(ch.spec.kind, v) for v in ch._values] for ch in chans]
         ticks, chan_idx, sample_idx = self.merged_samples()

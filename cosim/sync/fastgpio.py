@@ -1,0 +1,205 @@
+"""The native path of GPIO output writes: BSRR and ODR stores that drive the stepper held
+by :mod:`cosim.sync.native_stepper`, served in ``_fastgpio.c`` without entering Python.
+
+Unicorn calls C for the GPIO page. A BSRR or ODR store is timed to the exact cycle of the
+accessing instruction from the registers, with the rules of
+:mod:`cosim.iss.access_locator` (each block's candidate stores handed to C once, as a
+plan), and each changed output pin drives its plant input through the native runner at
+that cycle. The new ODR, the pin changes the trace observes and the plant's commits wait
+in C until Python looks (:meth:`GpioPort.flush_native`, the runner's ``flush_native``,
+the trace's ``settle``). Everything else goes to the Python callbacks: reads, other
+registers, a store the registers cannot time (which stops and replays), a replay, a pin
+whose sink only Python can drive, an observer or commit listener that must see each
+change as it happens, a runner that Python holds.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from typing import Any
+
+from unicorn.unicorn_py3.unicorn import uclib
+
+from cosim.iss.access_locator import register_id
+from cosim.iss.cpu import Cpu
+from cosim.iss.peripherals.gpio import PINS, GpioPort
+from cosim.iss.peripherals.ports import UNCONNECTED
+from cosim.iss.raw_callbacks import NativeMmio
+from cosim.iss.timing.clock import ClockState
+from cosim.iss.timing.cost_model import BlockFlags
+from cosim.iss.unicorn_calls import address_of, engine_handle
+from cosim.sync.native_stepper import NativeStepperRunner, fastgpio_library, fastgpio_mode
+from cosim.sync.ports import PlantInputPort
+
+MAX_CANDIDATES = 8  # as _fastgpio.c's FG_MAX_CANDIDATES
+PORTS_PER_PAGE = 4
+PAGE_BYTES = 4096
+SINK_NONE, SINK_PYTHON = -2, -1
+_IT_BLOCK = int(BlockFlags.IT_BLOCK)
+_PLAN = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_uint32, ctypes.c_uint32, ctypes.c_uint32)
+_u32, _ptr = ctypes.c_uint32, ctypes.c_void_p
+
+
+class GpioCpu(ctypes.Structure):
+    """``fg_cpu`` of _fastgpio.c."""
+
+    _fields_ = (
+        ("uc", _ptr), ("reg_read", _ptr), ("clock_cycles", _ptr), ("block_address", _ptr),
+        ("block_size", _ptr), ("plan", _ptr), ("replay_pending", _u32), ("reserved", _u32),
+        ("native_accesses", ctypes.c_uint64), ("python_accesses", ctypes.c_uint64),
+        ("plans", _ptr),
+    )
+
+
+class GpioNative(ctypes.Structure):
+    """``fg_port`` of _fastgpio.c: the port's output state while C serves it."""
+
+    _fields_ = (
+        ("plant", _ptr), ("moder", _u32), ("odr", _u32), ("driven_odr", _u32), ("ok", _u32),
+        ("observed", _u32), ("dirty", _u32), ("sink", ctypes.c_int32 * PINS),
+        ("high", ctypes.c_double * PINS), ("low", ctypes.c_double * PINS),
+        ("log_cycles", ctypes.POINTER(ctypes.c_uint64)),
+        ("log_changes", ctypes.POINTER(ctypes.c_uint32)),
+        ("log_len", ctypes.c_uint64), ("log_cap", ctypes.c_uint64),
+    )
+
+
+class GpioRegion(ctypes.Structure):
+    """``fg_region`` of _fastgpio.c: one MMIO page Unicorn calls C for."""
+
+    _fields_ = (("cpu", _ptr), ("page", ctypes.c_uint64), ("py_read", _ptr), ("py_write", _ptr),
+                ("ports", _ptr * PORTS_PER_PAGE))
+
+
+class _Candidate(ctypes.Structure):
+    _fields_ = (
+        ("base", ctypes.c_int32), ("index", ctypes.c_int32), ("source", ctypes.c_int32),
+        ("imm", ctypes.c_int32), ("shift", _u32), ("width_mask", _u32),
+        ("cycles_before", _u32), ("reserved", _u32),
+    )
+
+
+def _check_layouts(library: ctypes.CDLL) -> None:
+    for name, structure in (("cpu", GpioCpu), ("port", GpioNative), ("region", GpioRegion)):
+        if getattr(library, f"fg_sizeof_{name}")() != ctypes.sizeof(structure):
+            raise RuntimeError(f"_fastgpio.c and {structure.__name__} disagree on the layout")
+
+
+class FastGpio:
+    """The native GPIO write path of one Simulation: its CPU, the native stepper runner
+    and the ports it serves (``serve`` them before the CPU attaches them)."""
+
+    def __init__(self, library: ctypes.CDLL, cpu: Cpu, runner: NativeStepperRunner) -> None:
+        _check_layouts(library)
+        self._lib = library
+        self._cpu = cpu
+        self._runner = runner
+        state = self.state = GpioCpu()
+        clock_state = cpu.clock.state
+        base = ctypes.addressof(clock_state)
+        state.uc = engine_handle(cpu.uc).value
+        state.reg_read = address_of(uclib.uc_reg_read)
+        state.clock_cycles = base + ClockState.cycles.offset
+        state.block_address = base + ClockState.block_address.offset
+        state.block_size = base + ClockState.block_size.offset
+        self._plan_callback = _PLAN(self._plan)
+        state.plan = ctypes.cast(self._plan_callback, ctypes.c_void_p).value
+        if library.fg_cpu_init(ctypes.addressof(state)) != 0:
+            raise MemoryError("the native GPIO path's plans could not be allocated")
+        self._kept: list[Any] = [clock_state]
+        self._regions: dict[int, GpioRegion] = {}
+        self.ports: list[GpioPort] = []
+        # Replays reach this record (MmioAccesses.begin_replay): a replayed store is
+        # Python's. (No other native path shares the CPU with a native stepper.)
+        if cpu.mmio.native is None:
+            cpu.mmio.native = state
+        forget = cpu.mmio.forget_native_code
+
+        def forget_code() -> None:
+            library.fg_forget_plans(ctypes.addressof(state))
+            if forget is not None:
+                forget()
+
+        cpu.mmio.forget_native_code = forget_code
+
+    def __del__(self) -> None:
+        for port in self.ports:
+            port.flush_native()
+            self._lib.fg_port_free(ctypes.addressof(port.native))
+        self._lib.fg_cpu_free(ctypes.addressof(self.state))
+
+    def flush(self) -> None:
+        """Fold in everything the native path logged: the commits, the pin changes."""
+        self._runner.flush_native()
+        for port in self.ports:
+            port.flush_native()
+
+    def serve(self, device: Any) -> None:
+        """Serve ``device``'s output writes natively when it is a GPIO port."""
+        if not isinstance(device, GpioPort):
+            return
+        record = GpioNative()
+        record.plant = self._runner._pointer
+        for pin, sink in enumerate(device.sinks):
+            if isinstance(sink, PlantInputPort) and sink.runner is self._runner:
+                record.sink[pin] = sink.index
+                record.high[pin], record.low[pin] = sink.high_value, sink.low_value
+            else:
+                record.sink[pin] = SINK_NONE if sink is UNCONNECTED else SINK_PYTHON
+        page = device.base & ~(PAGE_BYTES - 1)
+        region = self._regions.get(page)
+        if region is None:
+            region = self._regions[page] = GpioRegion(cpu=ctypes.addressof(self.state),
+                                                      page=page)
+        region.ports[(device.base - page) // 0x400] = ctypes.addressof(record)
+        self._kept.append(record)
+        self.ports.append(device)
+        self._runner.ports.append(device)
+        device.serve_natively(record, self._runner)
+
+    def native_pages(self, page: int) -> NativeMmio | None:
+        """The C callbacks and region record of ``page``, when a served port is there."""
+        region = self._regions.get(page)
+        if region is None:
+            return None
+        return (ctypes.cast(self._lib.fg_mmio_read, ctypes.c_void_p),
+                ctypes.cast(self._lib.fg_mmio_write, ctypes.c_void_p), region)
+
+    def _plan(self, block_address: int, block_size: int, is_write: int) -> int:
+        # Called from C for a block it has no plan of: its candidate stores.
+        try:
+            block = self._cpu.clock.costs.get(block_address, block_size)
+            operands = self._cpu.mmio.locator.candidates(block, bool(is_write))
+            candidates = (_Candidate * MAX_CANDIDATES)()
+            for k, operand in enumerate(operands[:MAX_CANDIDATES]):
+                candidates[k] = _Candidate(
+                    register_id(operand.base),
+                    register_id(operand.index) if operand.index else -1,
+                    register_id(operand.source) if operand.source else -1,
+                    operand.imm, operand.shift, operand.width_mask,
+                    block.cycles_before(operand.address), 0)
+            self._lib.fg_set_plan(
+                ctypes.addressof(self.state), block_address, block_size, is_write,
+                block.cycles, 1 if int(block.flags) & _IT_BLOCK else 0,
+                int(len(operands) <= MAX_CANDIDATES), min(len(operands), MAX_CANDIDATES),
+                candidates)
+            return 0
+        except BaseException:  # the access then goes to Python, which reports it
+            return -1
+
+    def counts(self) -> tuple[int, int]:
+        """(stores served natively, accesses passed to Python) on the served pages."""
+        return int(self.state.native_accesses), int(self.state.python_accesses)
+
+
+def fast_gpio_for(cpu: Cpu, runner: Any) -> FastGpio | None:
+    """The native GPIO write path for ``cpu`` against ``runner``, or None: it needs a
+    native stepper runner, the native cycle clock and ``COSIM_FASTGPIO`` at its default."""
+    if not isinstance(runner, NativeStepperRunner) or fastgpio_mode() != "all":
+        return None
+    if cpu.clock.kind != "native":
+        return None
+    library = fastgpio_library()
+    if library is None:
+        return None
+    return FastGpio(library, cpu, runner)

@@ -1,0 +1,162 @@
+"""The stepper testbench with the native stepper runner and GPIO write path
+(``COSIM_FASTGPIO`` 1, the default), the native runner with every access in Python
+(``plant``), and PlantRunner with the adaptive solver (``0``, the reference): the same
+cycles, instructions, located events, console, metrics and traces, bit for bit. And the
+trace samples of firmware variables, skipped while the core sleeps, against one event
+per sample."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim.sync.fastgpio import fast_gpio_for
+from cosim.sync.native_stepper import NativeStepperRunner, fastgpio_library
+from cosim.sync.plant_runner import PlantRunner
+from cosim.sync.sampling import PeriodicSampler
+from cosim.testbench import load_testbench, run_variant
+from cosim.testbench.record import RunRecord
+
+pytestmark = pytest.mark.skipif(fastgpio_library() is None,
+                                reason="the _fastgpio library is not built")
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _run(monkeypatch: pytest.MonkeyPatch, mode: str, duration: str = "7 s") -> RunRecord:
+    monkeypatch.setenv("COSIM_FASTGPIO", mode)
+    bench = load_testbench(ROOT / "testbenches" / "stepper.toml",
+                           [("testbench.duration", duration)])
+    return run_variant(bench)
+
+
+def assert_same_run(a: RunRecord, b: RunRecord) -> None:
+    """Every observable of two runs is equal, bit for bit (the wall time aside)."""
+    sa, sb = a.simulation, b.simulation
+    assert (sa.cycles, sa.cpu.instructions) == (sb.cycles, sb.cpu.instructions)
+    assert sa.runner is not None and sb.runner is not None
+    assert sa.runner.events == sb.runner.events
+    assert sa.runner.syncs == sb.runner.syncs
+    assert sa.runner.state.tobytes() == sb.runner.state.tobytes()
+    assert a.console == b.console and a.uart_output == b.uart_output
+    assert {k: v for k, v in a.metrics.items() if k != "real_time_factor"} == \
+        {k: v for k, v in b.metrics.items() if k != "real_time_factor"}
+    assert sa.trace.names() == sb.trace.names()
+    for name in sa.trace.names():
+        ca, cb = sa.trace.get(name), sb.trace.get(name)
+        assert np.array_equal(ca.ticks(), cb.ticks()), name
+        assert ca.values().tobytes() == cb.values().tobytes(), name
+
+
+@pytest.fixture(scope="module")
+def stepper_elf(firmware: Callable[[str, str], Path]) -> Path:
+    return firmware("cosim-uno", "sketches/stepper/stepper")
+
+
+def test_the_stepper_run_is_the_same_with_every_path(
+        monkeypatch: pytest.MonkeyPatch, stepper_elf: Path) -> None:
+    native, plant_only, python = (_run(monkeypatch, mode) for mode in ("1", "plant", "0"))
+    assert isinstance(native.simulation.runner, NativeStepperRunner)
+    assert isinstance(plant_only.simulation.runner, NativeStepperRunner)
+    assert type(python.simulation.runner) is PlantRunner
+    assert native.simulation.fastgpio is not None and plant_only.simulation.fastgpio is None
+    served, passed = native.simulation.fastgpio.counts()
+    assert served >= 2200 and passed < 20   # every step's BSRR write but the first
+    assert len(python.simulation.runner.events) > 1000   # halts and releases all the way
+    assert_same_run(native, python)
+    assert_same_run(plant_only, python)
+    assert 300 <= native.metrics["pull_out_rate_sps"] <= 2000
+
+
+def test_skipped_samples_are_the_samples_of_every_tick(
+        monkeypatch: pytest.MonkeyPatch, stepper_elf: Path) -> None:
+    skipped = _run(monkeypatch, "1", "2 s")
+    monkeypatch.setattr(PeriodicSampler, "skip_while_asleep", False)
+    every_tick = _run(monkeypatch, "1", "2 s")
+    assert_same_run(skipped, every_tick)
+    # Fewer events were scheduled: the ticks of a sleep were recorded by one.
+    assert skipped.simulation.cpu.scheduler.sequence_counter.value < \
+        every_tick.simulation.cpu.scheduler.sequence_counter.value - 500
+
+
+def test_an_observer_that_must_see_each_change_keeps_writes_in_python(
+        monkeypatch: pytest.MonkeyPatch, stepper_elf: Path) -> None:
+    monkeypatch.setenv("COSIM_FASTGPIO", "1")
+    bench = load_testbench(ROOT / "testbenches" / "stepper.toml",
+                           [("testbench.duration", "1 s")])
+    seen: list[tuple[int, int, bool, int]] = []
+
+    def watch(sim: object) -> None:
+        port = sim.devices["GPIOA"]  # type: ignore[attr-defined]
+        clock = sim.cpu.clock.state  # type: ignore[attr-defined]
+        # An observer that reads the time itself must be called at each change.
+        port.observers.append(lambda cycle, pin, level: seen.append(
+            (cycle, pin, level, clock.cycles)))
+
+    watched = run_variant(bench, instrument=watch)
+    assert watched.simulation.fastgpio.counts()[0] == 0
+    assert seen and all(cycle <= now for cycle, _pin, _level, now in seen)
+    assert_same_run(watched, _run(monkeypatch, "0", "1 s"))
+
+
+def test_a_wired_plant_event_hands_the_runner_to_python(
+        monkeypatch: pytest.MonkeyPatch, stepper_elf: Path) -> None:
+    def connect_halfway(sim: object) -> None:
+        runner = sim.runner  # type: ignore[attr-defined]
+        scheduler = sim.cpu.scheduler  # type: ignore[attr-defined]
+        halts: list[int] = []
+        scheduler.schedule(8_000_000, lambda cycle: runner.connect_event(
+            "halt", lambda at, _level: halts.append(at)))
+
+    results = []
+    for mode in ("1", "0"):
+        monkeypatch.setenv("COSIM_FASTGPIO", mode)
+        bench = load_testbench(ROOT / "testbenches" / "stepper.toml",
+                               [("testbench.duration", "1 s")])
+        results.append(run_variant(bench, instrument=connect_halfway))
+    native, python = results
+    assert isinstance(native.simulation.runner, NativeStepperRunner)
+    assert not native.simulation.runner.is_native
+    served, passed = native.simulation.fastgpio.counts()
+    assert served > 0 and passed > 10   # native until the event was wired
+    assert_same_run(native, python)
+
+
+def test_a_reset_runs_the_same_again(monkeypatch: pytest.MonkeyPatch, stepper_elf: Path) -> None:
+    again = []
+    for mode in ("1", "0"):
+        first = _run(monkeypatch, mode, "0.5 s")
+        sim = first.simulation
+        plant_samples = {name: sim.trace.get(name).values() for name in sim.trace.names()
+                         if name.startswith("plant.")}
+        events, end_cycles = list(sim.runner.events), sim.cycles
+        sim.reset()
+        sim.run(until_cycles=end_cycles)
+        assert sim.runner.events == events
+        for name, values in plant_samples.items():   # (RAM is not reset: fw.* may differ)
+            assert np.array_equal(sim.trace.get(name).values(), values), name
+        again.append(first)
+    assert_same_run(*again)
+
+
+def test_python_sees_the_port_as_the_native_path_left_it(
+        monkeypatch: pytest.MonkeyPatch, stepper_elf: Path) -> None:
+    native, python = _run(monkeypatch, "1", "0.3 s"), _run(monkeypatch, "0", "0.3 s")
+    a, b = native.simulation.devices["GPIOA"], python.simulation.devices["GPIOA"]
+    base = a.base
+    assert a.peek(base + 0x08, 0) == b.peek(base + 0x08, 0) != 0   # ODR
+    assert a.read(base + 0x04, 4, native.simulation.cycles) == \
+        b.read(base + 0x04, 4, python.simulation.cycles)          # IDR reads outputs back
+    assert [a.output_level(pin) for pin in (4, 7, 8, 12)] == \
+        [b.output_level(pin) for pin in (4, 7, 8, 12)]
+
+
+def test_no_native_gpio_without_the_native_stepper(stepper_elf: Path) -> None:
+    from cosim.iss.board import load_board
+    from cosim.iss.cpu import Cpu
+    from cosim.iss.elf import ElfImage
+
+    cpu = Cpu(load_board("cosim-uno"), ElfImage.load(stepper_elf))
+    assert fast_gpio_for(cpu, None) is None
