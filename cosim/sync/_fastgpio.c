@@ -88,6 +88,9 @@ typedef struct {
     uint32_t *block_address, *block_size;
     fg_plan_fn plan;
     uint32_t replay_pending, reserved;
+    /* The flag MmioAccesses sets while a stopped access waits to be replayed: this
+       record's replay_pending, or that of another native path sharing the CPU. */
+    uint32_t *replay_flag;
     uint64_t native_accesses, python_accesses;
     void *plans;                       /* owned by C */
 } fg_cpu;
@@ -582,7 +585,7 @@ void fg_mmio_write(void *uc, uint64_t offset, unsigned size, uint64_t value, voi
     fg_cpu *c = region->cpu;
     fg_port *port = region->ports[(offset >> 10) & (FG_PORTS_PER_PAGE - 1)];
     uint32_t register_offset = (uint32_t)offset & 0x3FFu;
-    if (port != NULL && port->ok && !c->replay_pending && size == 4 &&
+    if (port != NULL && port->ok && !*c->replay_flag && size == 4 &&
         (register_offset == GPIO_BSRR || register_offset == GPIO_ODR)) {
         uint32_t address = (uint32_t)(region->page + offset);
         if (serve_write(c, port, address, register_offset, (uint32_t)value)) {

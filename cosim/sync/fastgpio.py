@@ -46,6 +46,7 @@ class GpioCpu(ctypes.Structure):
     _fields_ = (
         ("uc", _ptr), ("reg_read", _ptr), ("clock_cycles", _ptr), ("block_address", _ptr),
         ("block_size", _ptr), ("plan", _ptr), ("replay_pending", _u32), ("reserved", _u32),
+        ("replay_flag", _ptr),
         ("native_accesses", ctypes.c_uint64), ("python_accesses", ctypes.c_uint64),
         ("plans", _ptr),
     )
@@ -109,10 +110,13 @@ class FastGpio:
         self._kept: list[Any] = [clock_state]
         self._regions: dict[int, GpioRegion] = {}
         self.ports: list[GpioPort] = []
-        # Replays reach this record (MmioAccesses.begin_replay): a replayed store is
-        # Python's. (No other native path shares the CPU with a native stepper.)
-        if cpu.mmio.native is None:
-            cpu.mmio.native = state
+        # A replayed store is Python's: C reads the flag MmioAccesses.begin_replay sets,
+        # in this record or in the record of the native path that was there first.
+        shared = cpu.mmio.native
+        if shared is None:
+            cpu.mmio.native = shared = state
+        state.replay_flag = ctypes.addressof(shared) + type(shared).replay_pending.offset
+        self._kept.append(shared)
         forget = cpu.mmio.forget_native_code
 
         def forget_code() -> None:

@@ -19,6 +19,7 @@ from cosim.iss.peripherals.device import RegisterDevice
 from cosim.iss.peripherals.factory import build_peripherals, port_names
 from cosim.iss.peripherals.gpio import GpioPort
 from cosim.iss.peripherals.uart import Uart
+from cosim.iss.raw_callbacks import NativeMmio
 from cosim.sync.fastgpio import fast_gpio_for
 from cosim.sync.fastio import fast_io_for
 from cosim.sync.native_plant import make_runner
@@ -90,10 +91,8 @@ class Simulation:
                 self.fastio.serve(device)
             if self.fastgpio is not None:
                 self.fastgpio.serve(device)
-        native_pages = self.fastio.native_pages if self.fastio is not None else \
-            self.fastgpio.native_pages if self.fastgpio is not None else None
         for device in self.devices.values():
-            self.cpu.attach(device, native_pages)
+            self.cpu.attach(device, self._native_pages)
         self._connect_events(event_wiring)
         self._connect_uarts(uart or {})
         if self.fastgpio is not None:
@@ -118,6 +117,15 @@ class Simulation:
             self._plant_sample_cycles = max(1, round(plant_sample_period_s
                                                      * self.board.clock_hz))
         self._start()
+
+    def _native_pages(self, page: int) -> NativeMmio | None:
+        """The native callbacks of ``page``: the peripheral fast path's, else the GPIO
+        write path's, else None (Python serves it)."""
+        for path in (self.fastio, self.fastgpio):
+            native = path.native_pages(page) if path is not None else None
+            if native is not None:
+                return native
+        return None
 
     # --- wiring -------------------------------------------------------------------
 
