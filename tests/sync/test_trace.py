@@ -375,3 +375,52 @@ def test_a_million_records_are_cheap() -> None:
     assert len(analog) == len(pin) == samples
     assert analog.ticks()[-1] == samples - 1 and pin.values()[-1] == 1
     assert real_ns < 3000 and digital_ns < 3000  # ~0.2 µs on a desktop; generous for CI
+
+
+def test_a_block_and_a_held_value_record_as_records_per_tick_would() -> None:
+    blocked, single = Trace(tick_hz=1), Trace(tick_hz=1)
+    names = ("plant.a", "plant.b")
+    group = RealChannelGroup([blocked.channel(ChannelSpec(n, REAL)) for n in names])
+    channels = [single.channel(ChannelSpec(n, REAL)) for n in names]
+    ticks, columns = [2, 5, 5, 9], [[0.5, 1.5, -0.0, 2.0], [3.0, 3.0, 3.0, 1e-300]]
+    group.record_block(ticks, columns)
+    for k, tick in enumerate(ticks):
+        for channel, column in zip(channels, columns, strict=True):
+            channel.record(tick, column[k])
+    for name in names:
+        assert blocked.get(name).ticks().tolist() == single.get(name).ticks().tolist()
+        assert blocked.get(name).values().tobytes() == single.get(name).values().tobytes()
+    with pytest.raises(ValueError, match="tick 8 is before tick 9"):
+        group.record_block([8], [[0.0], [0.0]])
+    with pytest.raises(ValueError, match="non-decreasing"):
+        group.record_block([10, 9], [[0.0, 0.0], [0.0, 0.0]])
+    held, each = Trace(tick_hz=1), Trace(tick_hz=1)
+    for kind in (REAL, DIGITAL, SignalKind.INTEGER):
+        name = f"x.{kind.value}"
+        spec = ChannelSpec(name, kind, width_bits=8 if kind is SignalKind.INTEGER else 1)
+        a, b = held.channel(spec), each.channel(spec)
+        for ticks_held, value in ((range(0, 10, 3), 1), (range(12, 13), 1), (range(15, 30, 5), 0)):
+            a.record_held(ticks_held, value)
+            for tick in ticks_held:
+                b.record(tick, value)
+        assert a.ticks().tolist() == b.ticks().tolist(), name
+        assert a.values().tolist() == b.values().tolist(), name
+        assert a._last_tick == b._last_tick  # a later record is checked against the same tick
+
+
+def test_producers_settle_before_every_read(tmp_path: Path) -> None:
+    trace = Trace(tick_hz=10)
+    channel = trace.channel(ChannelSpec("fw.x", SignalKind.INTEGER, width_bits=8))
+    pending = [(3, 7)]
+
+    def settle() -> None:
+        while pending:
+            channel.record(*pending.pop(0))
+
+    trace.add_settler(settle)
+    assert trace.get("fw.x").values().tolist() == [7]
+    pending.append((4, 8))
+    assert trace.to_arrays()["fw.x"][1].tolist() == [7, 8]
+    pending.append((5, 9))
+    trace.write_csv(tmp_path / "t.csv")
+    assert not pending and len(trace.channels()[0]) == 3
