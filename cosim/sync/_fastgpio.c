@@ -100,6 +100,7 @@ typedef struct {
     fg_plant *plant;
     uint32_t moder, odr, driven_odr, ok;   /* ok: Python lets C serve its output writes */
     uint32_t observed, dirty;              /* observed: pins whose changes are logged */
+    uint32_t bsrr, bsrr_written;           /* the last BSRR store, kept as the bank does */
     int32_t sink[FG_PINS];                 /* plant input, SINK_NONE or SINK_PYTHON */
     double high[FG_PINS], low[FG_PINS];
     uint64_t *log_cycles;
@@ -568,9 +569,13 @@ static int serve_write(fg_cpu *c, fg_port *port, uint32_t address, uint32_t regi
     else
         new_odr = value & 0xFFFFu;
     int64_t cycle = cycle_of_store(c, address, value);
-    if (cycle < 0)
+    if (cycle < 0 || !drive(port, new_odr, (uint64_t)cycle))
         return 0;
-    return drive(port, new_odr, (uint64_t)cycle);
+    if (register_offset == GPIO_BSRR) {
+        port->bsrr = value;
+        port->bsrr_written = 1;
+    }
+    return 1;
 }
 
 uint64_t fg_mmio_read(void *uc, uint64_t offset, unsigned size, void *user)

@@ -57,7 +57,8 @@ class GpioNative(ctypes.Structure):
 
     _fields_ = (
         ("plant", _ptr), ("moder", _u32), ("odr", _u32), ("driven_odr", _u32), ("ok", _u32),
-        ("observed", _u32), ("dirty", _u32), ("sink", ctypes.c_int32 * PINS),
+        ("observed", _u32), ("dirty", _u32), ("bsrr", _u32), ("bsrr_written", _u32),
+        ("sink", ctypes.c_int32 * PINS),
         ("high", ctypes.c_double * PINS), ("low", ctypes.c_double * PINS),
         ("log_cycles", ctypes.POINTER(ctypes.c_uint64)),
         ("log_changes", ctypes.POINTER(ctypes.c_uint32)),

@@ -147,6 +147,7 @@ def test_python_sees_the_port_as_the_native_path_left_it(
     a, b = native.simulation.devices["GPIOA"], python.simulation.devices["GPIOA"]
     base = a.base
     assert a.peek(base + 0x08, 0) == b.peek(base + 0x08, 0) != 0   # ODR
+    assert a.bank.value_of("BSRR") == b.bank.value_of("BSRR") != 0
     assert a.read(base + 0x04, 4, native.simulation.cycles) == \
         b.read(base + 0x04, 4, python.simulation.cycles)          # IDR reads outputs back
     assert [a.output_level(pin) for pin in (4, 7, 8, 12)] == \

@@ -143,6 +143,9 @@ class GpioPort(NativeServedDevice):
         record.dirty = 0
         self.bank.values[0x08] = int(record.odr)
         self._driven_odr = int(record.driven_odr)
+        if record.bsrr_written:   # (write-only: read as 0, but stored as the bank stores it)
+            record.bsrr_written = 0
+            self.bank.values[0x0C] = int(record.bsrr)
         count = int(record.log_len)
         if count:
             record.log_len = 0
