@@ -25,6 +25,7 @@ class ScheduledEvent:
     action: Callable[[int], None] = field(compare=False)
     name: str = field(default="", compare=False)
     cancelled: bool = field(default=False, compare=False)
+    quiet: bool = field(default=False, compare=False)  # a sleeping core sleeps past it
 
     def cancel(self) -> None:
         """Stop this event from firing."""
@@ -61,6 +62,16 @@ class CycleScheduler:
         heapq.heappush(self._heap, (cycle, priority, sequence, event))
         return event
 
+    def schedule_quiet(self, cycle: int, action: Callable[[int], None], *, priority: int = 0,
+                       name: str = "") -> ScheduledEvent:
+        """As :meth:`schedule`, for an action that only observes (a trace sample): it
+        fires in its place among the events, and stops a running core at its cycle, but
+        a sleeping core sleeps past it (``next_cycle(waking=True)`` skips it) and it runs
+        in the turn of the next event that wakes the core, with that cycle's clock."""
+        event = self.schedule(cycle, action, priority=priority, name=name)
+        event.quiet = True
+        return event
+
     def reschedule(self, event: ScheduledEvent, cycle: int) -> ScheduledEvent:
         """Schedule a fired ``event`` again at ``cycle`` (its action, name and priority),
         as :meth:`schedule` would a new one: a periodic source saves building a handle."""
@@ -90,11 +101,20 @@ class CycleScheduler:
         while heap and heap[0][3].cancelled:
             heapq.heappop(heap)
         upcoming = heap[0][0] if heap else None
+        if waking and heap and heap[0][3].quiet:
+            upcoming = self._first_waking(heap[0][0])
         if native is not None:
             due = native.due_cycle
             if due != _NO_DUE and (upcoming is None or (due < upcoming and not waking)):
                 return int(due)
         return upcoming
+
+    def _first_waking(self, quiet_cycle: int) -> int:
+        """The earliest live event that is not quiet, else the earliest quiet one (a core
+        with nothing else to wake it sleeps to that, as it would with any event)."""
+        waking = [entry[0] for entry in self._heap
+                  if not entry[3].quiet and not entry[3].cancelled]
+        return min(waking) if waking else quiet_cycle
 
     def fire_due(self, now_cycles: int) -> int:
         """Run every live event due at or before ``now_cycles``, in order; returns how many."""

@@ -1,6 +1,12 @@
 """The periodic trace samples (``reg.*``, ``fw.*``): one scheduled event per sample, but
 none while the core sleeps and nothing can change what the samples read.
 
+A sample only observes, so its event is quiet (``CycleScheduler.schedule_quiet``): it
+stops a running core at its cycle, but a sleeping core sleeps past it, and it runs in its
+place among the events in the turn of the event that wakes the core. Before that nothing
+has run that it could see: memory is as the core left it, and a register is read at the
+sample's own cycle, after the events before it.
+
 Firmware variables change only while the core executes. A sample that finds the core
 asleep therefore knows every later sample up to the next scheduled event (the earliest
 instant anything can wake the core, and the events of that cycle run before it does)
@@ -27,7 +33,9 @@ from cosim.sync.recording import Recorder
 class PeriodicSampler:
     """Records ``recorder``'s periodic channels every ``period_cycles`` from a start."""
 
-    skip_while_asleep = True  # False: one event per tick always (the reference, in tests)
+    # The reference, in tests: False and False give one plain event per tick.
+    skip_while_asleep = True
+    quiet_events = True
 
     def __init__(self, recorder: Recorder, cpu: Cpu, period_cycles: int) -> None:
         self._recorder = recorder
@@ -42,7 +50,12 @@ class PeriodicSampler:
     def start(self, first_cycle: int) -> None:
         """Sample at ``first_cycle`` and every period after (after a reset, too)."""
         self._held_from = None
-        self._event = self._scheduler.schedule(first_cycle, self._fire, name="trace sample")
+        self._event = self._schedule(first_cycle)
+
+    def _schedule(self, cycle: int) -> ScheduledEvent:
+        schedule = self._scheduler.schedule_quiet if self.quiet_events else \
+            self._scheduler.schedule
+        return schedule(cycle, self._fire, name="trace sample")
 
     def _fire(self, cycle: int) -> None:
         self._record_held(cycle)
@@ -56,7 +69,7 @@ class PeriodicSampler:
                 last = cycle + (upcoming - cycle) // period * period
                 self._held_from, self._held_until = next_cycle, last
                 next_cycle = last
-        self._event = self._scheduler.schedule(next_cycle, self._fire, name="trace sample")
+        self._event = self._schedule(next_cycle)
 
     def _record_held(self, now_cycles: int) -> None:
         """Record the skipped ticks up to ``now_cycles``."""
@@ -80,4 +93,4 @@ class PeriodicSampler:
         if held_from is not None and self._event is not None:
             self._event.cancel()
             self._held_from = None
-            self._event = self._scheduler.schedule(held_from, self._fire, name="trace sample")
+            self._event = self._schedule(held_from)

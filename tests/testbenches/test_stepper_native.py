@@ -70,10 +70,11 @@ def test_the_stepper_run_is_the_same_with_every_path(
     assert 300 <= native.metrics["pull_out_rate_sps"] <= 2000
 
 
-def test_skipped_samples_are_the_samples_of_every_tick(
+def test_skipped_and_quiet_samples_are_the_samples_of_every_tick(
         monkeypatch: pytest.MonkeyPatch, stepper_elf: Path) -> None:
     skipped = _run(monkeypatch, "1", "2 s")
     monkeypatch.setattr(PeriodicSampler, "skip_while_asleep", False)
+    monkeypatch.setattr(PeriodicSampler, "quiet_events", False)
     every_tick = _run(monkeypatch, "1", "2 s")
     assert_same_run(skipped, every_tick)
     # Fewer events were scheduled: the ticks of a sleep were recorded by one.

@@ -79,3 +79,21 @@ def test_a_rescheduled_event_takes_its_place_as_a_new_one_would() -> None:
                      ("before", 30), ("tick", 30), ("after", 30)]
     assert scheduler.live_events() == 0
     handle.cancel()  # the handle still cancels whichever turn it stands for
+
+
+def test_a_quiet_event_fires_in_its_place_but_wakes_no_core() -> None:
+    scheduler = CycleScheduler()
+    fired: list[tuple[str, int]] = []
+    scheduler.schedule_quiet(10, lambda cycle: fired.append(("sample", cycle)))
+    scheduler.schedule(25, lambda cycle: fired.append(("wake", cycle)))
+    scheduler.schedule_quiet(25, lambda cycle: fired.append(("late sample", cycle)))
+    assert scheduler.next_cycle() == 10               # a running core stops for it
+    assert scheduler.next_cycle(waking=True) == 25    # a sleeping one sleeps past it
+    assert scheduler.fire_due(25) == 3
+    assert fired == [("sample", 10), ("wake", 25), ("late sample", 25)]
+    scheduler.schedule_quiet(40, lambda cycle: fired.append(("alone", cycle)))
+    # With nothing else left, a sleeping core sleeps to it, as to any event.
+    assert scheduler.next_cycle(waking=True) == 40
+    event = scheduler.schedule(30, lambda cycle: fired.append(("cancelled", cycle)))
+    event.cancel()
+    assert scheduler.next_cycle(waking=True) == 40
