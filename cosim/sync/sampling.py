@@ -69,7 +69,10 @@ class PeriodicSampler:
                 last = cycle + (upcoming - cycle) // period * period
                 self._held_from, self._held_until = next_cycle, last
                 next_cycle = last
-        self._event = self._schedule(next_cycle)
+        event = self._event
+        # The fired handle again (quiet or not, as it was): no new one per sample.
+        self._event = self._scheduler.reschedule(event, next_cycle) if event is not None \
+            else self._schedule(next_cycle)
 
     def _record_held(self, now_cycles: int) -> None:
         """Record the skipped ticks up to ``now_cycles``."""
