@@ -162,3 +162,31 @@ def test_no_native_gpio_without_the_native_stepper(stepper_elf: Path) -> None:
 
     cpu = Cpu(load_board("cosim-uno"), ElfImage.load(stepper_elf))
     assert fast_gpio_for(cpu, None) is None
+
+
+def test_a_replaced_sink_keeps_writes_in_python(
+        monkeypatch: pytest.MonkeyPatch, stepper_elf: Path) -> None:
+    changes: list[tuple[int, bool]] = []
+
+    class Recording:
+        def __init__(self, sink: object) -> None:
+            self.sink = sink
+
+        def drive_level(self, cycle: int, level: bool) -> None:
+            changes.append((cycle, level))
+            self.sink.drive_level(cycle, level)  # type: ignore[attr-defined]
+
+    def replace(sim: object) -> None:
+        port = sim.devices["GPIOA"]  # type: ignore[attr-defined]
+        port.sinks[4] = Recording(port.sinks[4])
+
+    results = []
+    for mode in ("1", "0"):
+        monkeypatch.setenv("COSIM_FASTGPIO", mode)
+        bench = load_testbench(ROOT / "testbenches" / "stepper.toml",
+                               [("testbench.duration", "0.5 s")])
+        results.append(run_variant(bench, instrument=replace))
+    assert results[0].simulation.fastgpio.counts()[0] == 0
+    half = len(changes) // 2   # both runs saw every IN1 change, at the same cycles
+    assert half > 20 and changes[:half] == changes[half:]
+    assert_same_run(*results)

@@ -67,13 +67,27 @@ class _Observers(list[Observer]):
         self._changed()
 
 
+class _Sinks(list[DigitalSink]):
+    """A port's pin sinks; replacing one tells the port (a native path holds a copy)."""
+
+    def __init__(self, sinks: Iterable[DigitalSink], replaced: Callable[[], None]) -> None:
+        super().__init__(sinks)
+        self._replaced = replaced
+
+    def __setitem__(self, index: Any, sink: Any) -> None:
+        super().__setitem__(index, sink)
+        self._replaced()
+
+
 class GpioPort(NativeServedDevice):
     """One port; ``sinks[n]`` receives pin n's level while it is an output."""
 
     def __init__(self, name: str, base: int, *, irq: IrqLine | None,
                  sinks: Sequence[DigitalSink] | None = None) -> None:
         self._irq = irq
-        self.sinks: list[DigitalSink] = list(sinks) if sinks else [UNCONNECTED] * PINS
+        self.sinks: list[DigitalSink] = _Sinks(sinks if sinks else [UNCONNECTED] * PINS,
+                                               self._sinks_replaced)
+        self._sinks_as_served = True  # the sinks the native path was given are these
         self.input_levels = 0
         self._driven_odr = 0  # ODR as last driven, to find the pins a write changes
         self.edges: list[tuple[int, int, bool]] = []  # (cycle, pin, level) of input edges
@@ -127,13 +141,19 @@ class GpioPort(NativeServedDevice):
         self.flush_native()
         runner = self._native_runner
         masks = [getattr(observer, "foldable_pins", None) for observer in self.observers]
-        ok = runner is not None and runner.is_native and None not in masks and \
+        ok = self._sinks_as_served and runner is not None and runner.is_native and \
+            None not in masks and \
             all(getattr(listener, "foldable", False) for listener in runner.on_commit)
         observed = 0
         for mask in masks:
             observed |= mask or 0
         record.observed = observed & 0xFFFF
         record.ok = int(ok)
+
+    def _sinks_replaced(self) -> None:
+        # The native path drives the sinks it was given: Python serves from now on.
+        self._sinks_as_served = False
+        self.update_native()
 
     def flush_native(self) -> None:
         """Fold in what the native path did: ODR, the driven levels, the pin changes."""
