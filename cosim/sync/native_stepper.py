@@ -140,6 +140,7 @@ class NativeStepperRunner(PlantRunner):
         self._outputs = (ctypes.c_double * OUTPUTS)()
         self._python: dict[str, Any] | None = None  # the state, once Python holds it
         self._native_plant = plant
+        self._native_solver = solver
         self._events_list: list[PlantEventRecord] = []
         self._folding: list[float] | None = None
         super().__init__(plant, solver, clock_hz, scheduler, lookahead_cycles=lookahead_cycles)
@@ -192,6 +193,18 @@ class NativeStepperRunner(PlantRunner):
         if plant is not native_plant:
             self._to_python()
         self._plant = plant
+
+    @property
+    def solver(self) -> Any:
+        """The solver (another one than the runner was built for moves it to Python)."""
+        return self._solver
+
+    @solver.setter
+    def solver(self, solver: Any) -> None:
+        built_for = getattr(self, "_native_solver", None)
+        if built_for is not None and solver is not built_for:
+            self._to_python()
+        PlantRunner.solver.fset(self, solver)  # type: ignore[attr-defined]
 
     def connect_event(self, name: str, sink: Any) -> None:
         """Call ``sink(cycle, level)`` at each crossing of plant event ``name``."""
