@@ -240,6 +240,8 @@ class FirmwareVariables:
         self._base = -1  # the start of the range read at once; -1: one by one
         self._buffer = ctypes.create_string_buffer(4)
         self._offsets: list[tuple[int, bool]] = []
+        self._layout: struct.Struct | None = None
+        self._order: list[int] = []
         self._base_arg = self._size_arg = ctypes.c_uint64(0)
 
     def add(self, channel: Channel, address: int, is_float: bool) -> None:
@@ -252,6 +254,18 @@ class FirmwareVariables:
         self._base = low if high - low <= self.SPAN_BYTES else -1
         self._buffer = ctypes.create_string_buffer(high - low if self._base >= 0 else 4)
         self._offsets = [(a - low, f) for a, f in self._fields]
+        # One unpack of the whole range, in address order, then put in the order added.
+        order = sorted(range(len(self._fields)), key=lambda k: self._fields[k][0])
+        layout, at = "<", 0
+        for k in order:
+            offset, is_float = self._offsets[k]
+            if offset < at:   # overlapping words: unpack them one by one
+                layout = ""
+                break
+            layout += f"{offset - at}x" * (offset > at) + ("f" if is_float else "I")
+            at = offset + 4
+        self._layout = struct.Struct(layout) if layout else None
+        self._order = [order.index(k) for k in range(len(order))]
         # ctypes arguments made once: MEM_READ converts nothing.
         self._base_arg = ctypes.c_uint64(low)
         self._size_arg = ctypes.c_uint64(len(self._buffer))
@@ -261,9 +275,12 @@ class FirmwareVariables:
         if self._base >= 0:
             buffer = self._buffer
             if MEM_READ(self._handle, self._base_arg, buffer, self._size_arg) == 0:
-                raw = buffer.raw
-                return [_F32.unpack_from(raw, offset)[0] if is_float
-                        else _U32.unpack_from(raw, offset)[0]
+                layout = self._layout
+                if layout is not None:
+                    words = layout.unpack_from(buffer)
+                    return [words[k] for k in self._order]
+                return [_F32.unpack_from(buffer, offset)[0] if is_float
+                        else _U32.unpack_from(buffer, offset)[0]
                         for offset, is_float in self._offsets]
         values: list[float | int] = []
         for address, is_float in self._fields:  # (raises the binding's error if unmapped)

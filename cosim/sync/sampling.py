@@ -58,7 +58,8 @@ class PeriodicSampler:
         return schedule(cycle, self._fire, name="trace sample")
 
     def _fire(self, cycle: int) -> None:
-        self._record_held(cycle)
+        if self._held_from is not None:
+            self._record_held(cycle)
         recorder = self._recorder
         recorder.sample(cycle)
         period = self._period

@@ -34,3 +34,10 @@ def test_words_and_floats_read_as_the_binding_reads_them(
     assert variables.read() == [0xFFFFFFFE, -1.25, 7]
     cpu.uc.mem_write(RAM + 0x104, struct.pack("<I", 8))
     assert variables.read()[2] == 8
+    # The same word twice, and one overlapping it: read as the binding reads them.
+    overlap = RAM + 0x102
+    for address in (RAM + 0x104, overlap):
+        variables.add(trace.channel(ChannelSpec(f"fw.a{address}", SignalKind.INTEGER,
+                                                width_bits=32)), address, False)
+    expected = int.from_bytes(bytes(cpu.uc.mem_read(overlap, 4)), "little")
+    assert variables.read()[3:] == [8, expected]
