@@ -53,6 +53,9 @@ class MmioAccesses:
         # drops its plans when the code changes.
         self.native: Any = None
         self.forget_native_code: Callable[[], None] | None = None
+        # A native locator with the same rules (cosim.sync.fastgpio): (address, is_write,
+        # value) -> the cycle, or -1 where only stop-and-replay can time the access.
+        self.native_locate: Callable[[int, int, int], int] | None = None
         self.pending: Access | None = None  # the access the last stop was for
         self._replay: Access | None = None  # the access to apply when it reruns
         self._replay_cycles = 0
@@ -184,6 +187,10 @@ class MmioAccesses:
         exception), the caller stops and replays instead. Unicorn cannot stop inside an
         IT block, so there an ambiguous access is timed to the block's start.
         """
+        locate = self.native_locate
+        if locate is not None and not stop_after:
+            cycle = locate(address, int(is_write), value or 0)
+            return cycle if cycle >= 0 else None
         block = self._clock.current_block()
         if block is None:
             return None

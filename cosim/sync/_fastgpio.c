@@ -465,16 +465,18 @@ static int reg(fg_cpu *c, int32_t id, uint32_t *value)
     return 0;
 }
 
-static int64_t cycle_of_store(fg_cpu *c, uint32_t address, uint32_t value)
+/* The exact cycle of the access being served, or -1 when only stop-and-replay can time
+ * it: MmioAccesses._cycle_of_access for an access that need not stop right after. */
+int64_t fg_cycle_of_access(fg_cpu *c, uint32_t address, uint32_t is_write, uint32_t value)
 {
     uint32_t block_size = *c->block_size, block_address = *c->block_address;
     if (block_size == 0)
         return -1;
-    fg_plan *plan = find_plan(c, block_address, block_size, 1, 0);
+    fg_plan *plan = find_plan(c, block_address, block_size, is_write, 0);
     if (plan == NULL) {
-        if (c->plan(block_address, block_size, 1) != 0)
+        if (c->plan(block_address, block_size, is_write) != 0)
             return -1;
-        plan = find_plan(c, block_address, block_size, 1, 0);
+        plan = find_plan(c, block_address, block_size, is_write, 0);
         if (plan == NULL)
             return -1;
     }
@@ -494,7 +496,7 @@ static int64_t cycle_of_store(fg_cpu *c, uint32_t address, uint32_t value)
                              (cand->index >= 0 ? index << cand->shift : 0);
         if (effective != address)
             continue;
-        if (cand->source >= 0) {
+        if (is_write && cand->source >= 0) {
             if (reg(c, cand->source, &source) != 0)
                 return -1;
             if ((source & cand->width_mask) != (value & cand->width_mask))
@@ -568,7 +570,7 @@ static int serve_write(fg_cpu *c, fg_port *port, uint32_t address, uint32_t regi
         new_odr = ((port->odr | (value & 0xFFFFu)) & ~(value >> 16)) & 0xFFFFu;
     else
         new_odr = value & 0xFFFFu;
-    int64_t cycle = cycle_of_store(c, address, value);
+    int64_t cycle = fg_cycle_of_access(c, address, 1, value);
     if (cycle < 0 || !drive(port, new_odr, (uint64_t)cycle))
         return 0;
     if (register_offset == GPIO_BSRR) {

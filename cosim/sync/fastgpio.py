@@ -16,6 +16,7 @@ change as it happens, a runner that Python holds.
 from __future__ import annotations
 
 import ctypes
+import functools
 from typing import Any
 
 from unicorn.unicorn_py3.unicorn import uclib
@@ -37,6 +38,9 @@ PAGE_BYTES = 4096
 SINK_NONE, SINK_PYTHON = -2, -1
 _IT_BLOCK = int(BlockFlags.IT_BLOCK)
 _PLAN = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_uint32, ctypes.c_uint32, ctypes.c_uint32)
+# int64_t fg_cycle_of_access(fg_cpu *, uint32_t address, uint32_t is_write, uint32_t value)
+_LOCATE = ctypes.CFUNCTYPE(ctypes.c_int64, ctypes.c_void_p, ctypes.c_uint32, ctypes.c_uint32,
+                           ctypes.c_uint32)
 _u32, _ptr = ctypes.c_uint32, ctypes.c_void_p
 
 
@@ -89,7 +93,11 @@ def _check_layouts(library: ctypes.CDLL) -> None:
 
 class FastGpio:
     """The native GPIO write path of one Simulation: its CPU, the native stepper runner
-    and the ports it serves (``serve`` them before the CPU attaches them)."""
+    and the ports it serves (``serve`` them before the CPU attaches them). It also
+    locates the CPU's other timed accesses in C (``native_locator``; False in tests
+    leaves them to the Python locator, the reference)."""
+
+    native_locator = True
 
     def __init__(self, library: ctypes.CDLL, cpu: Cpu, runner: NativeStepperRunner) -> None:
         _check_layouts(library)
@@ -126,6 +134,10 @@ class FastGpio:
                 forget()
 
         cpu.mmio.forget_native_code = forget_code
+        # Every other timed access of this CPU is located by the same C code too.
+        if self.native_locator:
+            locate = _LOCATE(address_of(library.fg_cycle_of_access))
+            cpu.mmio.native_locate = functools.partial(locate, ctypes.addressof(state))
 
     def __del__(self) -> None:
         for port in self.ports:

@@ -190,3 +190,19 @@ def test_a_replaced_sink_keeps_writes_in_python(
     half = len(changes) // 2   # both runs saw every IN1 change, at the same cycles
     assert half > 20 and changes[:half] == changes[half:]
     assert_same_run(*results)
+
+
+def test_the_native_locator_times_every_access_as_the_python_one(
+        monkeypatch: pytest.MonkeyPatch, stepper_elf: Path) -> None:
+    from cosim.sync.fastgpio import FastGpio
+
+    native = _run(monkeypatch, "1", "3 s")
+    assert native.simulation.cpu.mmio.native_locate is not None
+    monkeypatch.setattr(FastGpio, "native_locator", False)
+    python = _run(monkeypatch, "1", "3 s")
+    assert python.simulation.cpu.mmio.native_locate is None
+    assert_same_run(native, python)
+    uart = (native.simulation.devices["UART0"], python.simulation.devices["UART0"])
+    assert uart[0].tx_writes == uart[1].tx_writes and len(uart[0].tx_writes) > 50
+    timers = (native.simulation.devices["TIM1"], python.simulation.devices["TIM1"])
+    assert timers[0].bank.values == timers[1].bank.values
