@@ -112,9 +112,11 @@ class CycleScheduler:
     def _first_waking(self, quiet_cycle: int) -> int:
         """The earliest live event that is not quiet, else the earliest quiet one (a core
         with nothing else to wake it sleeps to that, as it would with any event)."""
-        waking = [entry[0] for entry in self._heap
-                  if not entry[3].quiet and not entry[3].cancelled]
-        return min(waking) if waking else quiet_cycle
+        best = -1
+        for cycle, _priority, _sequence, event in self._heap:   # (a handful of events)
+            if (best < 0 or cycle < best) and not event.quiet and not event.cancelled:
+                best = cycle
+        return quiet_cycle if best < 0 else best
 
     def fire_due(self, now_cycles: int) -> int:
         """Run every live event due at or before ``now_cycles``, in order; returns how many."""
