@@ -25,6 +25,7 @@ class ScheduledEvent:
     action: Callable[[int], None] = field(compare=False)
     name: str = field(default="", compare=False)
     cancelled: bool = field(default=False, compare=False)
+    quiet: bool = field(default=False, compare=False)  # a sleeping core sleeps past it
 
     def cancel(self) -> None:
         """Stop this event from firing."""
@@ -62,6 +63,16 @@ class CycleScheduler:
         counter.value = sequence + 1
         event = ScheduledEvent(cycle, priority, sequence, action, name)
         heapq.heappush(self._heap, (cycle, priority, sequence, event))
+        return event
+
+    def schedule_quiet(self, cycle: int, action: Callable[[int], None], *, priority: int = 0,
+                       name: str = "") -> ScheduledEvent:
+        """As :meth:`schedule`, for an action that only observes (a trace sample): it
+        fires in its place among the events, and stops a running core at its cycle, but
+        a sleeping core sleeps past it (``next_cycle(waking=True)`` skips it) and it runs
+        in the turn of the next event that wakes the core, with that cycle's clock."""
+        event = self.schedule(cycle, action, priority=priority, name=name)
+        event.quiet = True
         return event
 
     def reschedule(self, event: ScheduledEvent, cycle: int) -> ScheduledEvent:
@@ -119,11 +130,22 @@ class CycleScheduler:
         while heap and heap[0][3].cancelled:
             heapq.heappop(heap)
         upcoming = heap[0][0] if heap else None
+        if waking and heap and heap[0][3].quiet:
+            upcoming = self._first_waking(heap[0][0])
         if native is not None:
             due = native.due_cycle
             if due != _NO_DUE and (upcoming is None or (due < upcoming and not waking)):
                 return int(due)
         return upcoming
+
+    def _first_waking(self, quiet_cycle: int) -> int:
+        """The earliest live event that is not quiet, else the earliest quiet one (a core
+        with nothing else to wake it sleeps to that, as it would with any event)."""
+        best = -1
+        for cycle, _priority, _sequence, event in self._heap:   # (a handful of events)
+            if (best < 0 or cycle < best) and not event.quiet and not event.cancelled:
+                best = cycle
+        return quiet_cycle if best < 0 else best
 
     def fire_due(self, now_cycles: int) -> int:
         """Run every live event due at or before ``now_cycles``, in order; returns how many."""

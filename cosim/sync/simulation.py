@@ -19,11 +19,14 @@ from cosim.iss.peripherals.device import RegisterDevice
 from cosim.iss.peripherals.factory import build_peripherals, port_names
 from cosim.iss.peripherals.gpio import GpioPort
 from cosim.iss.peripherals.uart import Uart
+from cosim.sync.fastgpio import fast_gpio_for
 from cosim.sync.fastio import fast_io_for
 from cosim.sync.native_plant import make_runner
+from cosim.sync.native_stepper import make_stepper_runner
 from cosim.sync.plant_runner import PlantRunner
 from cosim.sync.ports import PlantInputPort, PlantOutputPort
 from cosim.sync.recording import Recorder, RecordingError
+from cosim.sync.sampling import PeriodicSampler
 from cosim.sync.timed_writes import timed_writes_for
 from cosim.sync.trace import Trace
 
@@ -34,7 +37,8 @@ DEFAULT_LOOKAHEAD_S = 1e-3
 
 def _native_pages_of(device: Any, lookups: Sequence[Callable[[int], Any]]) -> Any:
     """The native page lookup for ``device``: its own (``native_pages``, as the servo
-    demodulator's) before the C-timed writes' and the fast peripheral path's."""
+    demodulator's) before those of ``lookups`` (the C-timed writes', the fast peripheral
+    path's, the GPIO write path's), in that order."""
     own = getattr(device, "native_pages", None)
     chain = ([own] if own is not None else []) + list(lookups)
     if not chain:
@@ -82,35 +86,48 @@ class Simulation:
 
             chosen = solver if solver is not None and not isinstance(solver, str) else \
                 choose_solver(plant, solver)
-            self.runner = make_runner(plant, chosen, self.board.clock_hz, self.cpu.scheduler,
-                                      lookahead_cycles=round(lookahead_s * self.board.clock_hz))
+            lookahead_cycles = round(lookahead_s * self.board.clock_hz)
+            self.runner = make_stepper_runner(
+                plant, chosen, self.board.clock_hz, self.cpu.scheduler,
+                lookahead_cycles=lookahead_cycles) or make_runner(
+                plant, chosen, self.board.clock_hz, self.cpu.scheduler,
+                lookahead_cycles=lookahead_cycles)
         self.wiring = dict(wiring or {})
         ports, event_wiring = self._resolve_wiring()
         self.devices: dict[str, RegisterDevice] = build_peripherals(
             self.board, self.cpu.scheduler, self.cpu.scs.state.pend, ports)
         self.fastio = fast_io_for(self.cpu, self.runner)
+        self.fastgpio = fast_gpio_for(self.cpu, self.runner)
         for device in self.devices.values():
             if self.fastio is not None:
                 self.fastio.serve(device)
+            if self.fastgpio is not None:
+                self.fastgpio.serve(device)
         self.timed_writes = timed_writes_for(self.cpu)
         for device in self.devices.values():
             if self.timed_writes is not None:
                 self.timed_writes.serve(device)
-        lookups = [lookup.native_pages for lookup in (self.timed_writes, self.fastio)
-                   if lookup is not None]
+        lookups = [path.native_pages for path in (self.timed_writes, self.fastio, self.fastgpio)
+                   if path is not None]
         for device in self.devices.values():
             self.cpu.attach(device, _native_pages_of(device, lookups))
         self._connect_events(event_wiring)
         self._connect_uarts(uart or {})
+        if self.fastgpio is not None:
+            self.trace.add_settler(self.fastgpio.flush)
         self.recorder = Recorder(self.trace, self.cpu, self.devices, self.runner, plant)
         for name in trace:
             self.recorder.add(name)
         self._sample_period_cycles = 0
+        self._sampler: PeriodicSampler | None = None
         self._start_hooks: list[Callable[[], None]] = []
         if self.recorder.needs_sampling:
             if trace_period_s is None or trace_period_s <= 0:
                 raise RecordingError("tracing reg.* or fw.* names needs trace_period_s > 0")
             self._sample_period_cycles = max(1, round(trace_period_s * self.board.clock_hz))
+            sampler = self._sampler = PeriodicSampler(self.recorder, self.cpu,
+                                                      self._sample_period_cycles)
+            self.trace.add_settler(lambda: sampler.catch_up(self.cpu.cycles))
         self._plant_sample_cycles = 0
         if plant_sample_period_s is not None and self.runner is not None:
             if plant_sample_period_s <= 0:
@@ -195,8 +212,8 @@ class Simulation:
         if self.runner is not None:
             self.runner.reset()
             self.runner.schedule_lookahead(0)
-        if self._sample_period_cycles:
-            self._every(0, self._sample_period_cycles, self.recorder.sample, "trace sample")
+        if self._sampler is not None:
+            self._sampler.start(0)
         if self.runner is not None and self._plant_sample_cycles:
             # A synchronisation is what records the plant's outputs.
             self._every(self._plant_sample_cycles, self._plant_sample_cycles,
@@ -235,6 +252,8 @@ class Simulation:
         if until_s is not None:
             until_cycles = round(until_s * self.board.clock_hz)
         result = self.cpu.run(until_cycles=until_cycles)
+        if self._sampler is not None:
+            self._sampler.catch_up(self.cpu.cycles)
         if sync_plant:
             self.sync_plant()
         return result
