@@ -71,6 +71,7 @@ setup(
         Extension(
             "cosim.iss._fastreturn",
             sources=["cosim/iss/_fastreturn.c"],
+            depends=["cosim/iss/_fastreturn.h"],
             extra_compile_args=["-O3", "-std=c99"],
             optional=True,  # without a compiler every exception return stays in Python
         ),

@@ -80,7 +80,9 @@ typedef struct {
     uint32_t *block_address, *block_size, *pending_penalty, *stop_reason, *stop_requested;
     /* the scheduler */
     uint64_t *sequence_counter;
-    uint64_t head_cycle, head_priority, head_sequence;  /* earliest Python event; WAKE_NONE */
+    uint64_t head_cycle;     /* earliest Python event; WAKE_NONE */
+    int64_t head_priority;   /* signed: the plant's lookahead events come first, at -1 */
+    uint64_t head_sequence;
     /* the native peripheral path's own event (priority 0), or NULLs */
     uint64_t *due_cycle, *due_sequence;
     uint32_t *due_pending;     /* a start Python must schedule */
@@ -108,7 +110,7 @@ uint64_t wake_sizeof_state(void) { return sizeof(wake_state); }
 uint64_t wake_sizeof_timer(void) { return sizeof(wake_timer); }
 
 /* (c1, p1, s1) before (c2, p2, s2): the scheduler's order. */
-static int before(uint64_t c1, uint64_t p1, uint64_t s1, uint64_t c2, uint64_t p2, uint64_t s2)
+static int before(uint64_t c1, int64_t p1, uint64_t s1, uint64_t c2, int64_t p2, uint64_t s2)
 {
     if (c1 != c2)
         return c1 < c2;
@@ -212,7 +214,7 @@ static int take(wake_state *w, uint32_t *handler)
 static int sleep_until_taken(wake_state *w, uint32_t *handler)
 {
     for (;;) {
-        if (*w->stop_requested || !state_ok(w))
+        if (__atomic_load_n(w->stop_requested, __ATOMIC_RELAXED) || !state_ok(w))
             return 0;
         uint64_t now = *w->cycles;
         if (w->until_cycles != WAKE_NONE && now >= w->until_cycles)

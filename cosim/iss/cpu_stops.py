@@ -6,7 +6,7 @@ Mixed into :class:`cosim.iss.cpu.Cpu`, whose ``__init__`` creates every attribut
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from unicorn import (
     UC_MEM_FETCH_UNMAPPED,
@@ -52,12 +52,10 @@ class CpuStops(FirmwareInspection):
     _sleep_pc: int | None
     _running_exact: bool
 
-    def registers(self) -> dict[str, int]:
-        """r0-r12, sp, lr, pc and xpsr."""
-        raise NotImplementedError
+    if TYPE_CHECKING:  # Cpu's own, which these handlers call
+        def registers(self) -> dict[str, int]: ...
 
-    def _refresh_stop_flags(self) -> None:
-        raise NotImplementedError
+        def _refresh_stop_flags(self) -> None: ...
 
     # --- stop handlers --------------------------------------------------------------
 

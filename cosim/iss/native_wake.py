@@ -69,7 +69,7 @@ class WakeState(ctypes.Structure):
         ("block_address", ctypes.c_void_p), ("block_size", ctypes.c_void_p),
         ("pending_penalty", ctypes.c_void_p), ("stop_reason", ctypes.c_void_p),
         ("stop_requested", ctypes.c_void_p), ("sequence_counter", ctypes.c_void_p),
-        ("head_cycle", _U64), ("head_priority", _U64), ("head_sequence", _U64),
+        ("head_cycle", _U64), ("head_priority", ctypes.c_int64), ("head_sequence", _U64),
         ("due_cycle", ctypes.c_void_p), ("due_sequence", ctypes.c_void_p),
         ("due_pending", ctypes.c_void_p), ("due_state", ctypes.c_void_p),
         ("complete_due", ctypes.c_void_p),
@@ -216,16 +216,17 @@ class NativeWake:
         clock.sleep_cycles += state.sleep_cycles
         state.sleep_cycles = 0
         if outcome == _ASLEEP:
-            # (A callback's error stops its run at the access, which is no WFI: none is
-            # expected here, but one would be raised as after any run.)
-            hook_error = cpu.uc._hook_exception
-            if hook_error is not None:
-                raise hook_error
-            cpu.callbacks.raise_error()  # (the exception log applied first)
             cpu.sleeping, cpu._sleep_pc = True, state.sleep_pc
             for k in range(state.pended_count):
                 exceptions.pend(state.pended[k])
             state.pended_count = 0
+            # (A callback's error stops its run at the access, which is no WFI: none is
+            # expected here, but one would be raised as after any run, with the
+            # overflows already fired pended, so a caller that goes on loses none.)
+            hook_error = cpu.uc._hook_exception
+            if hook_error is not None:
+                raise hook_error
+            cpu.callbacks.raise_error()  # (the exception log applied first)
             return None
         cpu.sleeping, cpu._sleep_pc = False, None
         error: UcError | None = None
@@ -264,7 +265,7 @@ class NativeWake:
         self._served = served
         head = cpu.scheduler.head()
         if head is None:
-            state.head_cycle = state.head_priority = state.head_sequence = _NONE
+            state.head_cycle, state.head_priority, state.head_sequence = _NONE, 0, _NONE
         else:
             state.head_cycle, state.head_priority, state.head_sequence = head[:3]
         native = cpu.scheduler.native_pending

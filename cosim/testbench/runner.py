@@ -146,8 +146,9 @@ def run_variant(bench: Testbench, *, driver: RunDriver | None = None,
     # left out of the cyclic collector's passes while it runs: a full pass over that
     # heap cost a 20 ms disk seek up to a third of its wall time. The run's own objects
     # are collected as usual; the rest is collected after (COSIM_GC_FREEZE=0: not set
-    # aside).
-    freeze = os.environ.get("COSIM_GC_FREEZE", "1").strip().lower() not in _OFF_VALUES
+    # aside). A heap the caller froze already (before a fork, say) stays as it was.
+    freeze = (os.environ.get("COSIM_GC_FREEZE", "1").strip().lower() not in _OFF_VALUES
+              and gc.get_freeze_count() == 0)
     if freeze:
         gc.freeze()
     try:

@@ -183,7 +183,9 @@ def test_a_debugger_keeps_the_wake_in_python_and_profiles_are_the_same(
 def _events_at_overflows(sim: Simulation, period: int, first: int) -> list[tuple[Any, ...]]:
     """Events of the test's own at the overflows' cycles: one scheduled long before (it
     comes first among that cycle's events), one scheduled after the overflow before it
-    fired (it comes after). Each records what it sees of the timer and the NVIC."""
+    fired (it comes after), and one scheduled then at priority -1, as the plant's
+    lookahead events are (it comes first all the same). Each records what it sees of
+    the timer and the NVIC."""
     timer, scheduler, state = sim.devices["TIM0"], sim.cpu.scheduler, sim.cpu.scs.state
     assert isinstance(timer, BasicTimer)
     seen: list[tuple[Any, ...]] = []
@@ -195,6 +197,7 @@ def _events_at_overflows(sim: Simulation, period: int, first: int) -> list[tuple
 
     def later(cycle: int) -> None:
         scheduler.schedule(cycle + period // 2, lambda at: look(at, "after"))
+        scheduler.schedule(cycle + period // 2, lambda at: look(at, "urgent"), priority=-1)
 
     for k in range(20, 400, 37):
         scheduler.schedule(first + k * period, lambda at: look(at, "before"))
@@ -215,7 +218,7 @@ def test_python_events_at_an_overflow_keep_their_order(
         runs.append((halted, seen, _wakes(sim)))
     (halted, seen_native, wakes), python = runs
     assert halted.stop is StopKind.HALTED and halted.cycles == first + 250 * period
-    assert wakes > 200 and len(seen_native) == 2 * 7 + 1
+    assert wakes > 200 and len(seen_native) == 3 * 7 + 1
     assert (halted, seen_native) == python[:2]
 
 

@@ -79,3 +79,15 @@ def test_without_progress_the_run_is_one_slice() -> None:
     run_in_slices(lambda _v, done: seen.append(done), "default")(watched, 1000)  # type: ignore[arg-type]
     assert (quiet.runs, quiet.synced) == (1, 1)
     assert watched.runs == PROGRESS_SLICES == len(seen) and watched.synced == 1
+
+
+def test_a_heap_the_caller_froze_stays_frozen(firmware: Callable[[str, str], Path]) -> None:
+    gc.freeze()
+    try:
+        seen: list[int] = []
+        run_variant(load_testbench(BENCH, [("testbench.duration", "2 ms")]),
+                    driver=_frozen_while(run_in_slices(None, "default"), seen))
+        # (The count falls as frozen objects die; the runner's unfreeze would zero it.)
+        assert seen[0] > 0 and gc.get_freeze_count() > 0
+    finally:
+        gc.unfreeze()

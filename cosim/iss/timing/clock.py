@@ -44,7 +44,7 @@ from cosim.iss.unicorn_calls import (
 
 CLOCK_ENV_VAR = "COSIM_CLOCK"
 INLINE_CLOCK_ENV_VAR = "COSIM_INLINE_CLOCK"
-_INLINE_CLOCK_PATCH_LEVEL = 11
+_INLINE_CLOCK_PATCH_LEVEL = 12
 _NO_DEADLINE = (1 << 64) - 1
 
 
@@ -105,9 +105,11 @@ def _state_inside_cpu(uc: Uc) -> ClockState | None:
     engine, which the state keeps alive."""
     if unicorn_patch_level() < _INLINE_CLOCK_PATCH_LEVEL:
         return None
+    clock_memory = getattr(uclib, "uc_cosim_clock_memory", None)
+    if clock_memory is None:
+        return None
     memory, size_bytes = ctypes.c_void_p(), ctypes.c_uint32()
-    status = uclib.uc_cosim_clock_memory(engine_handle(uc), ctypes.byref(memory),
-                                         ctypes.byref(size_bytes))
+    status = clock_memory(engine_handle(uc), ctypes.byref(memory), ctypes.byref(size_bytes))
     if status != 0 or memory.value is None or size_bytes.value < ctypes.sizeof(ClockState):
         return None
     ctypes.memset(memory.value, 0, ctypes.sizeof(ClockState))
