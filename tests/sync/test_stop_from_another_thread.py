@@ -18,6 +18,7 @@ from cosim.iss.cpu import StopKind
 from cosim.sync.simulation import Simulation
 
 END_CYCLES = 2_500_000  # 50 ms of the 10 kHz loop: 500 interrupts, 2000 accesses
+STOPS = 3  # the run goes on, 50 ms at a time, until the thread got in this often
 
 
 def _loop(firmware: Callable[[str, str], Path]) -> Simulation:
@@ -28,8 +29,6 @@ def _loop(firmware: Callable[[str, str], Path]) -> Simulation:
 
 def test_interrupts_from_a_thread_apply_every_access_once(
         firmware: Callable[[str, str], Path]) -> None:
-    reference = _loop(firmware)
-    reference.run(until_cycles=END_CYCLES)
     sim = _loop(firmware)
     done = threading.Event()
 
@@ -45,16 +44,23 @@ def test_interrupts_from_a_thread_apply_every_access_once(
     interval_s = sys.getswitchinterval()
     sys.setswitchinterval(5e-5)
     thread.start()
-    stops = 0
+    stops, end_cycles = 0, 0
     try:
-        while sim.run(until_cycles=END_CYCLES).stop is StopKind.INTERRUPTED:
-            stops += 1
+        # With the native wake a 50 ms run takes a few ms of wall time, which a thread
+        # asking every 0.2 ms may not get into three times: the run goes on until it has
+        # (at most 40 times as long).
+        while stops < STOPS and end_cycles < 40 * END_CYCLES:
+            end_cycles += END_CYCLES
+            while sim.run(until_cycles=end_cycles).stop is StopKind.INTERRUPTED:
+                stops += 1
     finally:
         done.set()
         thread.join()
         sys.setswitchinterval(interval_s)
     sim.cpu.clear_stop_request()
-    assert stops >= 3
+    assert stops >= STOPS
+    reference = _loop(firmware)
+    reference.run(until_cycles=end_cycles)
     assert sim.cpu.cycles == reference.cpu.cycles
     assert sim.cpu.instructions == reference.cpu.instructions
     dac, dac_reference = sim.cpu.bus.device("DAC0"), reference.cpu.bus.device("DAC0")
