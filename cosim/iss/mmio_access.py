@@ -178,6 +178,27 @@ class MmioAccesses:
         device.write(address, size, value, cycle)
         self._stop_for_new_events()
 
+    def timed_store_applier(self, address: int, device: MmioDevice,
+                            store: Callable[[int, int], None]) -> Callable[[int, int], None]:
+        """:meth:`apply_timed_write` of a word store to ``address`` for a ``device`` that
+        applies such a store itself, as ``store(value, cycle)`` with the effect of its
+        ``write``: a function ``(value, cycle)`` doing the same steps without the device's
+        layers (while ``address`` still routes to ``device``; else the usual way)."""
+        returned, fast_return = self._returned, self._fast_return
+        routes, stop = self._routes, self._stop_for_new_events
+
+        def apply(value: int, cycle: int) -> None:
+            route = routes.get(address)
+            if route is None or route[0] is not device:
+                self.apply_timed_write(address, 4, value, cycle)
+                return
+            if returned is not None and returned.returned_count:
+                fast_return.flush()
+            store(value, cycle)
+            stop()
+
+        return apply
+
     def _end_replay(self) -> None:
         self._replay = None
         if self.native is not None:

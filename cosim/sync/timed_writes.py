@@ -10,7 +10,9 @@ then does what the Python callback would have done after timing the access. What
 cannot time (several matching stores outside an IT block, LDM/STRD-type stores), a
 replay and every other register take the Python callback as before, so the run is the
 same either way (``COSIM_NATIVE_TIMING=0`` or ``COSIM_FASTIO=0`` keep Python;
-tests/testbenches/test_disk_fast_paths.py compares).
+tests/testbenches/test_disk_fast_paths.py compares). A plain DAC's DR store is then
+applied by the DAC itself in one call (``COSIM_DIRECT_DAC=0``: through the device's
+layers, the same run).
 
 A block's plan (its stores, their address operands and cost prefixes) is handed to C
 once and dropped whenever the block costs it was built from may change: the code
@@ -130,6 +132,13 @@ def timing_library() -> ctypes.CDLL | None:
     return library
 
 
+def direct_stores_enabled() -> bool:
+    """Whether a DAC's C-timed DR store is applied by the DAC in one call
+    (``Dac.direct_dr_store``) rather than through ``MmioAccesses.apply_timed_write`` and
+    the device's layers (``COSIM_DIRECT_DAC=0``: the layers; the same run either way)."""
+    return os.environ.get("COSIM_DIRECT_DAC", "1").strip().lower() not in _OFF_VALUES
+
+
 class TimedWrites:
     """The C-timed write registers of one Simulation's devices (``serve`` them before the
     CPU attaches them; :meth:`native_pages` is then the pages' lookup)."""
@@ -138,6 +147,8 @@ class TimedWrites:
         self._lib = library
         self._cpu = cpu
         self._regions: dict[int, TimedWriteRegion] = {}
+        # Per page, by offset: a register whose device applies the store in one call.
+        self._directs: dict[int, dict[int, Any]] = {}
         self._kept: list[Any] = [cpu.clock.state]
         self._plan_callback = _PLAN(self._plan)
         clock = cpu.clock
@@ -164,9 +175,15 @@ class TimedWrites:
             apply = mmio.apply_timed_write
             fail = cpu.callbacks.fail
 
+            directs = self._directs.setdefault(page, {})
+
             def on_write(offset: int, value: int, cycle: int) -> None:
                 try:
-                    apply(page + offset, 4, value, cycle)
+                    direct = directs.get(offset)
+                    if direct is None:
+                        apply(page + offset, 4, value, cycle)
+                    else:
+                        direct(value, cycle)
                 except BaseException as error:  # raised again after emu_start
                     fail(error)
 
@@ -197,6 +214,10 @@ class TimedWrites:
             return
         region.offsets[region.registers] = address - page
         region.registers += 1
+        store = device.direct_dr_store() if direct_stores_enabled() else None
+        if store is not None:
+            self._directs[page][address - page] = self._cpu.mmio.timed_store_applier(
+                address, device, store)
 
     def native_pages(self, page: int) -> NativeMmio | None:
         """The C callbacks and region record of ``page``, when it holds a served register."""

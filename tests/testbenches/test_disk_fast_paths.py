@@ -1,6 +1,7 @@
 """The 20,000-track seek with each of the disk's fast paths on and off gives the same run,
 bit for bit: the servo demodulator's registers served in C (``COSIM_NATIVE_SERVO``), the
-DAC's DR writes timed in C (``COSIM_NATIVE_TIMING``) and the ZOH discretisations shared
+DAC's DR writes timed in C (``COSIM_NATIVE_TIMING``) and applied by the DAC in one call
+(``COSIM_DIRECT_DAC``), and the ZOH discretisations shared
 across runs by content (``COSIM_SHARED_ZOH``).
 
 (The native ZOH step itself is compared with numpy's, to rounding, in
@@ -15,6 +16,7 @@ import numpy as np
 import pytest
 
 from cosim.analog.solvers import zoh_discretisation
+from cosim.iss.mmio_access import MmioAccesses
 from cosim.iss.peripherals.servo_demod import native_library
 from cosim.sync.timed_writes import timing_library
 from cosim.testbench import load_testbench, run_variant
@@ -92,13 +94,37 @@ def test_dac_writes_timed_in_c_give_the_same_seek(
     _assert_same_run(native, python)
 
 
+@pytest.mark.skipif(timing_library() is None, reason="_timedwrite is not built")
+def test_dac_stores_applied_directly_give_the_same_seek(
+        monkeypatch: pytest.MonkeyPatch, firmware: Callable[[str, str], Path]) -> None:
+    firmware("hdd-m4f", "demos/disk_servo")
+    applied: list[int] = []
+    through_layers = MmioAccesses.apply_timed_write
+
+    def counted(self: MmioAccesses, address: int, size: int, value: int, cycle: int) -> None:
+        applied.append(cycle)
+        through_layers(self, address, size, value, cycle)
+
+    monkeypatch.setattr(MmioAccesses, "apply_timed_write", counted)
+    direct = _seek()
+    # Only the first store, before its address was routed, took the layers.
+    assert len(applied) <= 2
+    assert len(direct.simulation.devices["DAC0"].writes) > 300
+    monkeypatch.setenv("COSIM_DIRECT_DAC", "0")
+    applied.clear()
+    layered = _seek()
+    assert len(applied) >= len(layered.simulation.devices["DAC0"].writes) - 2
+    _assert_same_run(direct, layered)
+
+
 def test_every_native_path_off_gives_the_same_seek(
         monkeypatch: pytest.MonkeyPatch, firmware: Callable[[str, str], Path]) -> None:
     """With all of them off at once (the plant's native ZOH step stays on: it is compared
     with numpy's in test_disk_native.py, to rounding)."""
     firmware("hdd-m4f", "demos/disk_servo")
     native = _seek()
-    for variable in ("COSIM_NATIVE_SERVO", "COSIM_NATIVE_TIMING", "COSIM_SHARED_ZOH"):
+    for variable in ("COSIM_NATIVE_SERVO", "COSIM_NATIVE_TIMING", "COSIM_SHARED_ZOH",
+                     "COSIM_DIRECT_DAC"):
         monkeypatch.setenv(variable, "0")
     _assert_same_run(native, _seek())
 

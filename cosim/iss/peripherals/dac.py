@@ -22,6 +22,7 @@ Python access, ``writes`` and a reset do first.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -29,7 +30,7 @@ import numpy as np
 from cosim.iss.peripherals.device import NativeServedDevice
 from cosim.iss.peripherals.ports import AnalogSink
 from cosim.iss.scheduler import CycleScheduler, ScheduledEvent
-from cosim.iss.system.registers import Register, RegisterBank
+from cosim.iss.system.registers import Access, Register, RegisterBank
 
 FULL_SCALE = 4095
 
@@ -142,6 +143,36 @@ class Dac(NativeServedDevice):
                 name=f"{self.name} settled"))
         else:
             self._drive(now_cycles, volts)
+
+    def direct_dr_store(self) -> Callable[[int, int], None] | None:
+        """A function ``(value, cycle)`` applying a word store to DR at ``cycle`` as
+        ``write(base + 4, 4, value, cycle)`` applies it, in one call instead of five layers
+        (for :mod:`cosim.sync.timed_writes`, which times the store in C); None when this
+        DAC's write or DR handling is not the plain one (a subclass, a wrapped ``write``,
+        another DR register), which that path then calls as before."""
+        register = self.bank.registers.get(0x04)
+        if (type(self).write is not Dac.write or type(self)._write_dr is not Dac._write_dr
+                or type(self).volts_for is not Dac.volts_for or "write" in vars(self)
+                or register is None or register.access is not Access.RW
+                or register.on_write != self._write_dr):
+            return None
+        values, mask = self.bank.values, register.writable_mask
+
+        def store(value: int, cycle: int) -> None:
+            if self.native is not None or self.has_faults:
+                self.write(self.base + 0x04, 4, value, cycle)
+                return
+            stored = value & mask
+            values[0x04] = stored | (values[0x04] & ~mask)
+            if not values[0x00] & 1:
+                return
+            # _write_dr, _lost and _drive without faults: the same state, the same order.
+            self._accepted += 1
+            volts = (stored & FULL_SCALE) / FULL_SCALE * self.reference_V
+            self._writes.append((cycle, volts))
+            self.sink.drive_V(cycle, volts)
+
+        return store
 
     def _drive(self, cycle: int, volts: float) -> None:
         self.writes.append((cycle, volts))  # (after what the native path logged)
