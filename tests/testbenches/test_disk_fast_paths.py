@@ -1,7 +1,8 @@
 """The 20,000-track seek with each of the disk's fast paths on and off gives the same run,
 bit for bit: the servo demodulator's registers served in C (``COSIM_NATIVE_SERVO``), the
 DAC's DR writes timed in C (``COSIM_NATIVE_TIMING``) and applied by the DAC in one call
-(``COSIM_DIRECT_DAC``), and the ZOH discretisations shared
+(``COSIM_DIRECT_DAC``), the native ZOH step's outputs returned as a list
+(``COSIM_NATIVE_OUTPUT_LIST``), and the ZOH discretisations shared
 across runs by content (``COSIM_SHARED_ZOH``).
 
 (The native ZOH step itself is compared with numpy's, to rounding, in
@@ -15,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.analog.solvers import zoh_discretisation
+from cosim.analog.solvers import zoh_discretisation, zoh_native
 from cosim.iss.mmio_access import MmioAccesses
 from cosim.iss.peripherals.servo_demod import native_library
 from cosim.sync.timed_writes import timing_library
@@ -117,6 +118,44 @@ def test_dac_stores_applied_directly_give_the_same_seek(
     _assert_same_run(direct, layered)
 
 
+@pytest.mark.skipif(zoh_native.native_advance_list() is None,
+                    reason="_zohscan is not built or is switched off")
+def test_native_step_outputs_as_a_list_give_the_same_seek(
+        monkeypatch: pytest.MonkeyPatch, firmware: Callable[[str, str], Path]) -> None:
+    firmware("hdd-m4f", "demos/disk_servo")
+    listed = _seek()
+    assert listed.simulation.runner is not None
+    quick = listed.simulation.runner.solver._quick  # type: ignore[attr-defined]
+    assert quick is not None and quick[8] is not None  # the last quiet step took the list
+    monkeypatch.setenv("COSIM_NATIVE_OUTPUT_LIST", "0")
+    arrays = _seek()
+    assert arrays.simulation.runner is not None
+    assert arrays.simulation.runner.solver._quick[8] is None  # type: ignore[attr-defined]
+    _assert_same_run(listed, arrays)
+
+
+def test_native_step_list_and_array_outputs_are_the_same_floats() -> None:
+    module = zoh_native._module()
+    if module is None or not hasattr(module, "advance_list"):
+        pytest.skip("_zohscan is not built")
+    rng = np.random.default_rng(5)
+    n, m, p, samples = 3, 1, 2, 4
+    for _ in range(50):
+        stacked = rng.normal(scale=0.1, size=(samples * n, n + m))
+        cd = rng.normal(size=(p, n + m))
+        x0, u = rng.normal(size=n), rng.normal(size=m)
+        # One event, x0 - 10 rising: never crosses for these states.
+        table = np.array([1.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, -10.0])
+        out_a, out_b, y = np.empty(n), np.empty(n), np.empty(p)
+        assert module.advance(stacked, samples, x0, u, table, out_a, cd, y) == 0
+        outputs = module.advance_list(stacked, samples, x0, u, table, out_b, cd)
+        assert outputs == y.tolist() and np.array_equal(out_a, out_b)
+    crossing = np.array([1.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, -float(x0[0])])
+    y = np.empty(p)
+    status = module.advance(stacked, samples, x0, u, crossing, np.empty(n), cd, y)
+    assert module.advance_list(stacked, samples, x0, u, crossing, np.empty(n), cd) == status
+
+
 def test_every_native_path_off_gives_the_same_seek(
         monkeypatch: pytest.MonkeyPatch, firmware: Callable[[str, str], Path]) -> None:
     """With all of them off at once (the plant's native ZOH step stays on: it is compared
@@ -124,7 +163,7 @@ def test_every_native_path_off_gives_the_same_seek(
     firmware("hdd-m4f", "demos/disk_servo")
     native = _seek()
     for variable in ("COSIM_NATIVE_SERVO", "COSIM_NATIVE_TIMING", "COSIM_SHARED_ZOH",
-                     "COSIM_DIRECT_DAC"):
+                     "COSIM_DIRECT_DAC", "COSIM_NATIVE_OUTPUT_LIST"):
         monkeypatch.setenv(variable, "0")
     _assert_same_run(native, _seek())
 

@@ -29,6 +29,7 @@
 #define ZS_MAX_STATES 32
 #define ZS_MAX_INPUTS 8
 #define ZS_MAX_EVENTS 16
+#define ZS_MAX_OUTPUTS 64
 
 /* One event's value at state x and input u: the largest of its rows. */
 static double event_value(const double *rows, long n_rows, long n, long m,
@@ -64,15 +65,12 @@ static int crossed(int direction, double before, double after)
     return direction <= 0 && before > 0.0 && 0.0 >= after;
 }
 
-static PyObject *zs_advance(PyObject *self, PyObject *args)
+/* The step shared by advance and advance_list: -1 with an exception set, 0 quiet (out:
+ * the end state, y: its p outputs), 1 a crossing. */
+static int step_core(Py_buffer stacked, Py_ssize_t samples, Py_buffer x0b, Py_buffer ub,
+                     Py_buffer table, Py_buffer out, Py_buffer cd, double *y, long p)
 {
-    Py_buffer stacked, x0b, ub, table, out, cd, yb;
-    Py_ssize_t samples;
-    (void)self;
-    if (!PyArg_ParseTuple(args, "y*ny*y*y*w*y*w*", &stacked, &samples, &x0b, &ub, &table,
-                          &out, &cd, &yb))
-        return NULL;
-    PyObject *result = NULL;
+    int result = -1;
     long n = (long)(x0b.len / (Py_ssize_t)sizeof(double));
     long m = (long)(ub.len / (Py_ssize_t)sizeof(double));
     const double *x0 = x0b.buf, *u = ub.buf, *s = stacked.buf, *t = table.buf;
@@ -81,7 +79,7 @@ static PyObject *zs_advance(PyObject *self, PyObject *args)
     if (n < 1 || n > ZS_MAX_STATES || m > ZS_MAX_INPUTS || samples < 1
         || stacked.len != (Py_ssize_t)(samples * n * (n + m) * sizeof(double))
         || out.len != x0b.len || table_len < 1
-        || cd.len != (Py_ssize_t)(yb.len / (Py_ssize_t)sizeof(double) * (n + m) * sizeof(double))) {
+        || cd.len != (Py_ssize_t)(p * (n + m) * (long)sizeof(double))) {
         PyErr_SetString(PyExc_ValueError, "zohscan.advance: inconsistent sizes");
         goto done;
     }
@@ -135,9 +133,7 @@ static PyObject *zs_advance(PyObject *self, PyObject *args)
     if (!crossing) {
         for (long i = 0; i < n; i++)
             x_end[i] = z[i] = x[i];
-        long p = (long)(yb.len / (Py_ssize_t)sizeof(double));
         const double *c = cd.buf;
-        double *y = yb.buf;
         for (long i = 0; i < p; i++) {
             const double *row = c + i * (n + m);
             double sum = row[0] * z[0];
@@ -146,15 +142,75 @@ static PyObject *zs_advance(PyObject *self, PyObject *args)
             y[i] = sum;
         }
     }
-    result = PyLong_FromLong(crossing);
+    result = (int)crossing;
 done:
-    PyBuffer_Release(&stacked);
-    PyBuffer_Release(&x0b);
-    PyBuffer_Release(&ub);
-    PyBuffer_Release(&table);
-    PyBuffer_Release(&out);
-    PyBuffer_Release(&cd);
+    return result;
+}
+
+static void release_step(Py_buffer *stacked, Py_buffer *x0b, Py_buffer *ub,
+                         Py_buffer *table, Py_buffer *out, Py_buffer *cd)
+{
+    PyBuffer_Release(stacked);
+    PyBuffer_Release(x0b);
+    PyBuffer_Release(ub);
+    PyBuffer_Release(table);
+    PyBuffer_Release(out);
+    PyBuffer_Release(cd);
+}
+
+static PyObject *zs_advance(PyObject *self, PyObject *args)
+{
+    Py_buffer stacked, x0b, ub, table, out, cd, yb;
+    Py_ssize_t samples;
+    (void)self;
+    if (!PyArg_ParseTuple(args, "y*ny*y*y*w*y*w*", &stacked, &samples, &x0b, &ub, &table,
+                          &out, &cd, &yb))
+        return NULL;
+    int status = step_core(stacked, samples, x0b, ub, table, out, cd, yb.buf,
+                           (long)(yb.len / (Py_ssize_t)sizeof(double)));
+    release_step(&stacked, &x0b, &ub, &table, &out, &cd);
     PyBuffer_Release(&yb);
+    return status < 0 ? NULL : PyLong_FromLong(status);
+}
+
+/* As advance, with the outputs returned as a list of floats (the values y.tolist() gives
+ * after advance): no y array to allocate and convert at each synchronisation. */
+static PyObject *zs_advance_list(PyObject *self, PyObject *args)
+{
+    Py_buffer stacked, x0b, ub, table, out, cd;
+    Py_ssize_t samples;
+    double y[ZS_MAX_OUTPUTS];
+    (void)self;
+    if (!PyArg_ParseTuple(args, "y*ny*y*y*w*y*", &stacked, &samples, &x0b, &ub, &table,
+                          &out, &cd))
+        return NULL;
+    PyObject *result = NULL;
+    Py_ssize_t row_bytes = (x0b.len + ub.len);
+    long p = row_bytes > 0 ? (long)(cd.len / row_bytes) : 0;
+    if (p > ZS_MAX_OUTPUTS || row_bytes <= 0 || cd.len != p * row_bytes) {
+        PyErr_SetString(PyExc_ValueError, "zohscan.advance_list: inconsistent sizes");
+        goto done;
+    }
+    int status = step_core(stacked, samples, x0b, ub, table, out, cd, y, p);
+    if (status < 0)
+        goto done;
+    if (status == 1) {
+        result = PyLong_FromLong(1);
+        goto done;
+    }
+    result = PyList_New(p);
+    if (result == NULL)
+        goto done;
+    for (long i = 0; i < p; i++) {
+        PyObject *value = PyFloat_FromDouble(y[i]);
+        if (value == NULL) {
+            Py_CLEAR(result);
+            goto done;
+        }
+        PyList_SET_ITEM(result, i, value);
+    }
+done:
+    release_step(&stacked, &x0b, &ub, &table, &out, &cd);
     return result;
 }
 
@@ -201,6 +257,9 @@ static PyMethodDef zs_methods[] = {
     {"advance", zs_advance, METH_VARARGS,
      "advance(stacked, samples, x0, u, table, out, cd, y) -> 0 (out: end state, y: its "
      "outputs) or 1 (a crossing)"},
+    {"advance_list", zs_advance_list, METH_VARARGS,
+     "advance_list(stacked, samples, x0, u, table, out, cd) -> the end state's outputs as "
+     "a list (out: the end state) or 1 (a crossing)"},
     {NULL, NULL, 0, NULL},
 };
 

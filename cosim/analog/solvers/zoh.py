@@ -32,6 +32,7 @@ from cosim.analog.solvers.zoh_native import (
     NativeAdvance,
     event_table,
     native_advance,
+    native_advance_list,
     output_matrix,
 )
 
@@ -92,13 +93,16 @@ class ZohSolver:
             raise SolverError("ZohSolver(native=True): the _zohscan extension is not built "
                               "or COSIM_NATIVE_PLANT/COSIM_FASTIO switch it off")
         self._last_table: np.ndarray | None = None
+        # The same step returning the outputs as a list (the quick path's call).
+        self._native_list = native_advance_list() if self._native is not None else None
         # h -> (samples, stacked matrices) of the native step, for discretisation _steps_of.
         self._steps: dict[float, tuple[int, np.ndarray]] = {}
         self._steps_of: ZohDiscretisation | None = None
         # [C D] of each form whose outputs the native step computes (NO_OUTPUTS: it does not).
         self._output_matrices: dict[int, tuple[LinearForm, np.ndarray]] = {}
         self._last_outputs_matrix: np.ndarray | None = None
-        # (form, events, steps, table, [C D], n, p, native) of the last native quiet step.
+        # (form, events, steps, table, [C D], n, p, native, native list or None) of the
+        # last native quiet step.
         self._quick: tuple[Any, ...] | None = None
         self.quiet_outputs: list[float] | None = None
         """The plant's outputs at the state the last ``advance_quiet`` returned, when the
@@ -163,14 +167,26 @@ class ZohSolver:
             step = quick[2].get(h_s)
             if step is not None:
                 x_end = np.empty(quick[5])
-                y = np.empty(quick[6])
-                try:
-                    crossing = quick[7](step[1], step[0], x0, u, quick[3], x_end, quick[4], y)
-                except (BufferError, ValueError):
-                    crossing = -1  # not C-contiguous vectors of the plant's sizes
-                if crossing == 0:
-                    self.quiet_outputs = y.tolist() if quick[6] else None
-                    return x_end
+                listed = quick[8]
+                if listed is not None:
+                    try:
+                        outputs = listed(step[1], step[0], x0, u, quick[3], x_end, quick[4])
+                    except (BufferError, ValueError):
+                        outputs = -1  # not C-contiguous vectors of the plant's sizes
+                    if outputs.__class__ is list:
+                        self.quiet_outputs = outputs if quick[6] else None
+                        return x_end
+                    crossing = outputs
+                else:
+                    y = np.empty(quick[6])
+                    try:
+                        crossing = quick[7](step[1], step[0], x0, u, quick[3], x_end,
+                                            quick[4], y)
+                    except (BufferError, ValueError):
+                        crossing = -1  # not C-contiguous vectors of the plant's sizes
+                    if crossing == 0:
+                        self.quiet_outputs = y.tolist() if quick[6] else None
+                        return x_end
                 if crossing == 1:
                     self.quiet_outputs = None
                     return None
@@ -209,7 +225,7 @@ class ZohSolver:
                 if matrix.shape[0]:
                     self.quiet_outputs = y.tolist()
                 self._quick = (self._last_form, specs, self._steps, table, matrix,
-                               x0.shape[0], matrix.shape[0], native)
+                               x0.shape[0], matrix.shape[0], native, self._native_list)
                 return x_end
         samples = self._sample_count(disc, h_s)
         if samples == 1:  # as in _segment: the one sample is propagate's end state

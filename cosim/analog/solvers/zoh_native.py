@@ -55,6 +55,25 @@ def native_advance() -> NativeAdvance | None:
     return advance
 
 
+NativeAdvanceList = Callable[[np.ndarray, int, np.ndarray, np.ndarray, np.ndarray,
+                              np.ndarray, np.ndarray], "list[float] | int"]
+"""(stacked M, samples, x0, u, event table, out, [C D]) -> the end state's outputs as a
+list (out holds the end state) or 1 (a crossing): ``advance`` without the y array."""
+
+
+def native_advance_list() -> NativeAdvanceList | None:
+    """The C step-and-scan returning the outputs as a list, or None: as
+    :func:`native_advance`, or switched off by ``COSIM_NATIVE_OUTPUT_LIST=0`` (then
+    ``advance`` and ``y.tolist()``: the same floats)."""
+    if native_advance() is None:
+        return None
+    if os.environ.get("COSIM_NATIVE_OUTPUT_LIST", "1").strip().lower() in _OFF_VALUES:
+        return None
+    module = _module()
+    advance_list: NativeAdvanceList | None = getattr(module, "advance_list", None)
+    return advance_list
+
+
 def event_table(forms: Sequence[AffineEvent], directions: Sequence[int], n_states: int,
                 n_inputs: int) -> np.ndarray | None:
     """The C scan's description of these events (see ``_zohscan.c``), or None when the
