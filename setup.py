@@ -60,6 +60,12 @@ setup(
             optional=True,  # without a compiler Python times every timed write
         ),
         Extension(
+            "cosim.sync._fastregs",
+            sources=["cosim/sync/_fastregs.c"],
+            extra_compile_args=["-O2", "-std=c99"],
+            optional=True,  # without a compiler the timers' registers stay in Python
+        ),
+        Extension(
             "cosim.sync._fastgpio",
             sources=["cosim/sync/_fastgpio.c"],
             depends=["cosim/analog/native/_dopri.c"],  # included: the same DOPRI5 code

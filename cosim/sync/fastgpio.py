@@ -29,6 +29,7 @@ from cosim.iss.raw_callbacks import NativeMmio
 from cosim.iss.timing.clock import ClockState
 from cosim.iss.timing.cost_model import BlockFlags
 from cosim.iss.unicorn_calls import address_of, engine_handle
+from cosim.sync.fastregs import FastRegisters, fastregs_enabled, fastregs_library
 from cosim.sync.native_stepper import NativeStepperRunner, fastgpio_library, fastgpio_mode
 from cosim.sync.ports import PlantInputPort
 
@@ -134,10 +135,18 @@ class FastGpio:
                 forget()
 
         cpu.mmio.forget_native_code = forget_code
-        # Every other timed access of this CPU is located by the same C code too.
+        # Every other timed access of this CPU is located by the same C code too, and
+        # the basic timers' CNT reads and SR clears and the UARTs' SR and CR reads are
+        # served in C with it (cosim.sync.fastregs).
+        self.registers: FastRegisters | None = None
         if self.native_locator:
             locate = _LOCATE(address_of(library.fg_cycle_of_access))
             cpu.mmio.native_locate = functools.partial(locate, ctypes.addressof(state))
+            registers_library = fastregs_library() if fastregs_enabled() else None
+            if registers_library is not None:
+                self.registers = FastRegisters(registers_library, ctypes.addressof(state),
+                                               address_of(library.fg_cycle_of_access),
+                                               state.replay_flag)
 
     def __del__(self) -> None:
         for port in self.ports:
@@ -152,8 +161,12 @@ class FastGpio:
             port.flush_native()
 
     def serve(self, device: Any) -> None:
-        """Serve ``device``'s output writes natively when it is a GPIO port."""
+        """Serve ``device``'s output writes natively when it is a GPIO port (a basic
+        timer's or a UART's register accesses, :mod:`cosim.sync.fastregs`, unless
+        ``COSIM_FASTREGS`` is off)."""
         if not isinstance(device, GpioPort):
+            if self.registers is not None:
+                self.registers.serve(device)
             return
         record = GpioNative()
         record.plant = self._runner._pointer
@@ -178,7 +191,7 @@ class FastGpio:
         """The C callbacks and region record of ``page``, when a served port is there."""
         region = self._regions.get(page)
         if region is None:
-            return None
+            return self.registers.native_pages(page) if self.registers is not None else None
         return (ctypes.cast(self._lib.fg_mmio_read, ctypes.c_void_p),
                 ctypes.cast(self._lib.fg_mmio_write, ctypes.c_void_p), region)
 

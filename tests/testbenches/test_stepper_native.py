@@ -206,3 +206,39 @@ def test_the_native_locator_times_every_access_as_the_python_one(
     assert uart[0].tx_writes == uart[1].tx_writes and len(uart[0].tx_writes) > 50
     timers = (native.simulation.devices["TIM1"], python.simulation.devices["TIM1"])
     assert timers[0].bank.values == timers[1].bank.values
+
+
+def _timer_state(sim: object) -> list[tuple[object, ...]]:
+    """Every basic timer's registers as Python sees them, its matches and updates."""
+    from cosim.iss.peripherals.timer import BasicTimer
+
+    cycles = sim.cycles  # type: ignore[attr-defined]
+    return [(name, device.dump(cycles), device.matches, device.updates)
+            for name, device in sim.devices.items()  # type: ignore[attr-defined]
+            if isinstance(device, BasicTimer)]
+
+
+def test_native_timer_and_uart_registers_give_what_python_gives(
+        monkeypatch: pytest.MonkeyPatch, stepper_elf: Path) -> None:
+    monkeypatch.setenv("COSIM_FASTREGS", "0")
+    python = _run(monkeypatch, "1", "3 s")
+    assert python.simulation.fastgpio.registers is None
+    monkeypatch.setenv("COSIM_FASTREGS", "1")
+    native = _run(monkeypatch, "1", "3 s")
+    served = native.simulation.fastgpio.registers
+    assert served is not None and {t.name for t in served.timers} == {"TIM0", "TIM1"}
+    assert [uart.name for uart in served.uarts] == ["UART0"]
+    native_accesses, _passed = served.counts()
+    # TIM1's CNT reads and SR clears, UART0's SR and CR reads (CCR1, DR and CR writes
+    # are Python's)
+    assert native_accesses > 600
+    assert_same_run(native, python)
+    assert _timer_state(native.simulation) == _timer_state(python.simulation)
+    assert python.simulation.devices["TIM1"].matches   # the alarms did ring
+    uarts = (native.simulation.devices["UART0"], python.simulation.devices["UART0"])
+    assert uarts[0].transmitted == uarts[1].transmitted and len(uarts[0].transmitted) > 50
+    assert uarts[0].sr == uarts[1].sr == uarts[0].mirror.sr
+    assert uarts[0].bank.values == uarts[1].bank.values
+    assert uarts[0].mirror.cr == uarts[0].bank.values[0x08]
+    # The reference of every path too.
+    assert_same_run(native, _run(monkeypatch, "0", "3 s"))

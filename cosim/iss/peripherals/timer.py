@@ -22,6 +22,12 @@ every Python access and every flag the timer sets do first (clears and sets keep
 order). While the native wake (:mod:`cosim.iss.native_wake`) serves the overflows, its
 record holds SR, the anchor and the update cycles: :meth:`flush_native` reads them back,
 and a write takes the overflow back from it first.
+
+CNT reads can be served natively too (:mod:`cosim.sync.fasttimer` sets
+``counter_mirror``): the mirror holds the anchor, PSC, ARR and CR.EN, which this class
+writes there at every change (:meth:`mirror_count`); while the native wake holds the
+overflows it moves the anchor itself, so the mirror is marked stale until it hands them
+back.
 """
 
 from __future__ import annotations
@@ -56,6 +62,7 @@ class BasicTimer(RegisterDevice):
         self.matches: list[int] = []  # cycles of compare matches
         self.native: Any = None  # a FastIoW1c while the native path serves SR clears
         self.wake: Any = None  # a WakeTimerRecord while the native wake serves overflows
+        self.counter_mirror: Any = None  # a TimerMirror while CNT reads are served natively
         self._withdrawn_head = False  # the wake's overflow left the heap (it may return)
         # Event names formatted once, not at every overflow.
         self._update_name, self._compare_name = f"{name} update", f"{name} compare"
@@ -120,6 +127,8 @@ class BasicTimer(RegisterDevice):
         record.next_cycle, record.next_sequence = overflow.cycle, overflow.sequence
         self._withdrawn_head = self._scheduler.withdraw(overflow)
         self.wake = record
+        if self.counter_mirror is not None:
+            self.counter_mirror.count_ok = 0  # the wake moves the anchor now
         return True
 
     def take_back_from_wake(self) -> None:
@@ -138,6 +147,18 @@ class BasicTimer(RegisterDevice):
         else:
             self._overflow = self._scheduler.schedule_drawn(
                 record.next_cycle, record.next_sequence, self._on_overflow, self._update_name)
+        self.mirror_count()
+
+    def mirror_count(self) -> None:
+        """Write the counter's anchor, PSC, ARR and CR.EN to the native CNT reads' mirror
+        (valid only while the native wake does not hold the overflows)."""
+        mirror = self.counter_mirror
+        if mirror is None:
+            return
+        values = self.bank.values
+        mirror.enabled, mirror.psc, mirror.arr = values[CR] & 1, values[PSC], values[ARR]
+        mirror.anchor_cycle, mirror.anchor_count = self._anchor_cycle, self._anchor_count
+        mirror.count_ok = int(self.wake is None)
 
     def _pull_wake(self, record: Any) -> None:
         count = record.log_len
@@ -195,6 +216,7 @@ class BasicTimer(RegisterDevice):
         self._anchor_cycle = self._anchor_count = 0
         self._updates.clear()
         self.matches.clear()
+        self.mirror_count()
 
     @property
     def enabled(self) -> bool:
@@ -235,6 +257,7 @@ class BasicTimer(RegisterDevice):
             count, tick_start = self.bank.values[CNT], now_cycles
         self._anchor_count = count
         self._anchor_cycle = tick_start
+        self.mirror_count()
         self._schedule()
         self._schedule_match(now_cycles)
 
@@ -263,6 +286,8 @@ class BasicTimer(RegisterDevice):
             self._irq.pend()
         self._anchor_cycle = cycle
         self._anchor_count = 0
+        if self.counter_mirror is not None:
+            self.mirror_count()
         fired, next_cycle = self._overflow, cycle + (values[ARR] + 1) * (values[PSC] + 1)
         if fired is not None and fired.cycle == cycle and not fired.cancelled:
             self._overflow = self._scheduler.reschedule(fired, next_cycle)  # (just popped)

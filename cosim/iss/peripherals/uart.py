@@ -35,6 +35,9 @@ Registers (offsets from the base):
   0x04 SR   TXE(0, RO) TC(1, W1C) RXNE(2, RO) OVR(3, W1C)
   0x08 CR   TE(0) RE(1) TXEIE(2) TCIE(3) RXNEIE(4) (timed write)
   0x0C BRR  bit time in CPU cycles (24 bits, 0 reads as 0 but counts as 1)
+
+SR and CR reads can be served natively (:mod:`cosim.sync.fastregs`): with a ``mirror``
+record (fields ``sr`` and ``cr``), every change of either is written there too.
 """
 
 from __future__ import annotations
@@ -87,8 +90,26 @@ class Uart(RegisterDevice):
         self._reset_brr = bit_cycles_for(clock_hz, baud)
         self.tx_sinks: list[UartTxSink] = []
         self.rx_sources: list[UartRxSource] = []
+        self.mirror: Any = None  # a UartMirror while SR and CR reads are served natively
         self._init_state()
         super().__init__(name, base)
+
+    @property
+    def sr(self) -> int:
+        """The status flags (TXE TC RXNE OVR)."""
+        return self._sr
+
+    @sr.setter
+    def sr(self, flags: int) -> None:
+        self._sr = flags
+        mirror = self.mirror
+        if mirror is not None:
+            mirror.sr = flags
+
+    def mirror_registers(self, mirror: Any) -> None:
+        """Keep SR and CR in ``mirror`` (fields ``sr``, ``cr``) from now on."""
+        self.mirror = mirror
+        mirror.sr, mirror.cr = self._sr, self.bank.values[CR]
 
     def _init_state(self) -> None:
         self.sr = SR_TXE | SR_TC
@@ -141,6 +162,8 @@ class Uart(RegisterDevice):
             if event is not None:
                 event.cancel()
         self._init_state()
+        if self.mirror is not None:
+            self.mirror.cr = self.bank.values[CR]
         for source in self.rx_sources:
             source.start(self, 0)
 
@@ -198,6 +221,8 @@ class Uart(RegisterDevice):
                 self._write_dr(value, now_cycles)
             return
         super().write(address, size_bytes, value, now_cycles)
+        if offset & ~3 == CR and self.mirror is not None:
+            self.mirror.cr = self.bank.values[CR]
 
     def _read_dr(self, _now: int) -> int:
         self.sr &= ~SR_RXNE

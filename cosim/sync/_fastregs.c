@@ -1,0 +1,113 @@
+/*
+ * Basic timers' CNT reads and SR clears, and UARTs' SR and CR reads, served in C
+ * (cosim/sync/fastregs.py), on the CPU of the native GPIO path, whose C code times an
+ * access (fg_cycle_of_access).
+ *
+ * The counter is an anchor (BasicTimer.count_at): CNT at a cycle follows from the anchor
+ * cycle and count, PSC and ARR, which Python writes into the timer's record whenever it
+ * changes them (a counting register write, an overflow, a reset), so a CNT read needs
+ * nothing but its exact cycle. A timer's SR write (write one to clear) is untimed: the
+ * bits wait in pending_clear until Python folds them in (BasicTimer.flush_native), as
+ * _fastio.c's clears do. A UART's SR and CR change only at its events and register
+ * writes, which Python handles and mirrors into the UART's record, so their reads need no
+ * instant. Whatever else comes (another register, a sub-word access, a replay, an access
+ * the registers cannot time, the native wake holding a timer's overflows) goes to the
+ * Python callback unchanged. Integer cycles throughout.
+ */
+#include <stddef.h>
+#include <stdint.h>
+
+#define FR_SLOTS_PER_PAGE 4         /* 0x400-byte windows on a 4 KiB page */
+#define FR_TIMER_CNT 0x0Cu
+#define FR_TIMER_SR 0x10u
+#define FR_UART_SR 0x04u
+#define FR_UART_CR 0x08u
+
+typedef uint64_t (*fr_py_read_fn)(void *uc, uint64_t offset, unsigned size, void *user);
+typedef void (*fr_py_write_fn)(void *uc, uint64_t offset, unsigned size, uint64_t value,
+                               void *user);
+typedef int64_t (*fr_locate_fn)(void *cpu, uint32_t address, uint32_t is_write,
+                                uint32_t value);
+
+/* Mirrored by TimerMirror in fastregs.py; pending_clear first, as in fio_w1c. */
+typedef struct {
+    uint32_t pending_clear;
+    uint32_t count_ok;              /* the fields below are BasicTimer's own */
+    uint32_t enabled, psc, arr, anchor_count;
+    uint64_t anchor_cycle;
+} fr_timer;
+
+/* Mirrored by UartMirror in fastregs.py. */
+typedef struct {
+    uint32_t sr, cr;
+} fr_uart;
+
+/* Mirrored by RegisterRegion in fastregs.py. */
+typedef struct {
+    void *cpu;                      /* the fg_cpu record fg_cycle_of_access takes */
+    fr_locate_fn locate;
+    uint32_t *replay_flag;          /* set while a stopped access waits to be replayed */
+    uint64_t page;
+    fr_py_read_fn py_read;          /* set by RawCallbacks.map_mmio */
+    fr_py_write_fn py_write;
+    fr_timer *timers[FR_SLOTS_PER_PAGE];
+    fr_uart *uarts[FR_SLOTS_PER_PAGE];
+    uint64_t native_accesses, python_accesses;
+} fr_region;
+
+uint64_t fr_sizeof_timer(void) { return sizeof(fr_timer); }
+uint64_t fr_sizeof_uart(void) { return sizeof(fr_uart); }
+uint64_t fr_sizeof_region(void) { return sizeof(fr_region); }
+
+/* CNT at the read's exact cycle, as BasicTimer.count_at; -1: Python's to serve. */
+static int64_t timer_count(fr_region *region, fr_timer *timer, uint64_t offset)
+{
+    if (!timer->count_ok || *region->replay_flag)
+        return -1;
+    int64_t cycle = region->locate(region->cpu, (uint32_t)(region->page + offset), 0, 0);
+    if (cycle < 0 || (uint64_t)cycle < timer->anchor_cycle)
+        return -1;
+    uint64_t count = timer->anchor_count;
+    if (timer->enabled) {
+        uint64_t ticks = ((uint64_t)cycle - timer->anchor_cycle) / ((uint64_t)timer->psc + 1u);
+        count = (count + ticks) % ((uint64_t)timer->arr + 1u);
+    }
+    return (int64_t)count;
+}
+
+uint64_t fr_mmio_read(void *uc, uint64_t offset, unsigned size, void *user)
+{
+    fr_region *region = user;
+    unsigned slot = (unsigned)(offset >> 10) & (FR_SLOTS_PER_PAGE - 1);
+    uint32_t register_offset = (uint32_t)offset & 0x3FFu;
+    if (size == 4) {
+        fr_timer *timer = region->timers[slot];
+        fr_uart *uart = region->uarts[slot];
+        if (timer != NULL && register_offset == FR_TIMER_CNT) {
+            int64_t count = timer_count(region, timer, offset);
+            if (count >= 0) {
+                region->native_accesses++;
+                return (uint64_t)count;
+            }
+        } else if (uart != NULL && (register_offset == FR_UART_SR ||
+                                    register_offset == FR_UART_CR)) {
+            region->native_accesses++;
+            return register_offset == FR_UART_SR ? uart->sr : uart->cr;
+        }
+    }
+    region->python_accesses++;
+    return region->py_read(uc, offset, size, NULL);
+}
+
+void fr_mmio_write(void *uc, uint64_t offset, unsigned size, uint64_t value, void *user)
+{
+    fr_region *region = user;
+    fr_timer *timer = region->timers[(offset >> 10) & (FR_SLOTS_PER_PAGE - 1)];
+    if (timer != NULL && size == 4 && (offset & 0x3FFu) == FR_TIMER_SR) {
+        timer->pending_clear |= (uint32_t)value;
+        region->native_accesses++;
+        return;
+    }
+    region->python_accesses++;
+    region->py_write(uc, offset, size, value, NULL);
+}

@@ -1,0 +1,137 @@
+"""Basic timers' CNT reads and SR clears, and UARTs' SR and CR reads, served in C
+(``_fastregs.c``), on the CPU of the native GPIO path (:mod:`cosim.sync.fastgpio`), which
+times the CNT reads.
+
+An Arduino sketch reads TIM1's CNT (the core-cycle counter) at every delay() and clears
+its compare flag at every alarm: thousands of accesses a run, each a Python callback
+before. A CNT read is timed to the exact cycle of the loading instruction by the GPIO
+path's C locator and computed from the timer's anchor, which
+:class:`~cosim.iss.peripherals.timer.BasicTimer` mirrors into the record at every change;
+an SR clear waits in the record until Python folds it in, as :mod:`cosim.sync.fastio`'s
+do (so the native wake serves these timers' overflows too). Serial output reads the
+UART's SR and CR in every interrupt: the :class:`~cosim.iss.peripherals.uart.Uart` keeps
+them in the record as it changes them. ``COSIM_FASTREGS=0`` leaves every access to
+Python, the reference.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+from pathlib import Path
+from typing import Any
+
+from cosim.iss.peripherals.timer import BasicTimer
+from cosim.iss.peripherals.uart import Uart
+from cosim.iss.raw_callbacks import NativeMmio
+from cosim.iss.unicorn_calls import native_helper
+
+ENV_VAR = "COSIM_FASTREGS"
+SLOTS_PER_PAGE = 4
+PAGE_BYTES = 4096
+_u32, _u64, _ptr = ctypes.c_uint32, ctypes.c_uint64, ctypes.c_void_p
+
+
+class TimerMirror(ctypes.Structure):
+    """``fr_timer`` of _fastregs.c: the SR clears waiting for Python, and the counter's
+    anchor as BasicTimer keeps it (``count_ok`` 0: stale, CNT reads go to Python)."""
+
+    _fields_ = (
+        ("pending_clear", _u32), ("count_ok", _u32), ("enabled", _u32), ("psc", _u32),
+        ("arr", _u32), ("anchor_count", _u32), ("anchor_cycle", _u64),
+    )
+
+
+class UartMirror(ctypes.Structure):
+    """``fr_uart`` of _fastregs.c: a UART's SR and CR as Python keeps them."""
+
+    _fields_ = (("sr", _u32), ("cr", _u32))
+
+
+class RegisterRegion(ctypes.Structure):
+    """``fr_region`` of _fastregs.c: one MMIO page Unicorn calls C for."""
+
+    _fields_ = (
+        ("cpu", _ptr), ("locate", _ptr), ("replay_flag", _ptr), ("page", _u64),
+        ("py_read", _ptr), ("py_write", _ptr), ("timers", _ptr * SLOTS_PER_PAGE),
+        ("uarts", _ptr * SLOTS_PER_PAGE), ("native_accesses", _u64), ("python_accesses", _u64),
+    )
+
+
+def fastregs_enabled() -> bool:
+    """``COSIM_FASTREGS``: on unless "0", "off", "no" or "false"."""
+    return os.environ.get(ENV_VAR, "1").strip().lower() not in ("0", "off", "no", "false")
+
+
+def fastregs_library() -> ctypes.CDLL | None:
+    """The built _fastregs library (its layouts checked), or None: not built."""
+    library = native_helper(Path(__file__).resolve().parent, "_fastregs")
+    if library is None:
+        return None
+    for name, structure in (("timer", TimerMirror), ("uart", UartMirror),
+                            ("region", RegisterRegion)):
+        function = getattr(library, f"fr_sizeof_{name}")
+        function.restype = ctypes.c_uint64
+        if function() != ctypes.sizeof(structure):
+            raise RuntimeError(f"_fastregs.c and {structure.__name__} disagree on the layout")
+    return library
+
+
+class FastRegisters:
+    """The timers and UARTs served natively on one CPU: ``cpu_record`` and ``locate`` are the
+    address of the locator's CPU record and of its C function
+    (``int64_t locate(record, address, is_write, value)``: the access's cycle or -1),
+    ``replay_flag`` the address of the flag a pending replay sets."""
+
+    def __init__(self, library: ctypes.CDLL, cpu_record: int, locate: int,
+                 replay_flag: int) -> None:
+        self._lib = library
+        self._cpu_record, self._locate, self._replay_flag = cpu_record, locate, replay_flag
+        self._regions: dict[int, RegisterRegion] = {}
+        self._kept: list[Any] = []
+        self.timers: list[BasicTimer] = []
+        self.uarts: list[Uart] = []
+
+    def serve(self, device: Any) -> bool:
+        """Serve ``device``'s CNT reads and SR clears, when it is a basic timer no other
+        native path serves, or its SR and CR reads, when it is a UART."""
+        if isinstance(device, BasicTimer) and device.native is None:
+            timer = TimerMirror()
+            self._region_of(device).timers[device.base % PAGE_BYTES // 0x400] = \
+                ctypes.addressof(timer)
+            self._kept.append(timer)
+            device.native = device.counter_mirror = timer
+            device.mirror_count()
+            self.timers.append(device)
+            return True
+        if isinstance(device, Uart) and device.mirror is None:
+            uart = UartMirror()
+            self._region_of(device).uarts[device.base % PAGE_BYTES // 0x400] = \
+                ctypes.addressof(uart)
+            self._kept.append(uart)
+            device.mirror_registers(uart)
+            self.uarts.append(device)
+            return True
+        return False
+
+    def _region_of(self, device: Any) -> RegisterRegion:
+        page = device.base & ~(PAGE_BYTES - 1)
+        region = self._regions.get(page)
+        if region is None:
+            region = self._regions[page] = RegisterRegion(
+                cpu=self._cpu_record, locate=self._locate, replay_flag=self._replay_flag,
+                page=page)
+        return region
+
+    def native_pages(self, page: int) -> NativeMmio | None:
+        """The C callbacks and region record of ``page``, when a served device is there."""
+        region = self._regions.get(page)
+        if region is None:
+            return None
+        return (ctypes.cast(self._lib.fr_mmio_read, ctypes.c_void_p),
+                ctypes.cast(self._lib.fr_mmio_write, ctypes.c_void_p), region)
+
+    def counts(self) -> tuple[int, int]:
+        """(accesses served natively, accesses passed to Python) on the served pages."""
+        return (sum(int(region.native_accesses) for region in self._regions.values()),
+                sum(int(region.python_accesses) for region in self._regions.values()))
