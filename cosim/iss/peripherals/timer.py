@@ -239,9 +239,17 @@ class BasicTimer(RegisterDevice):
         """A software write. CR, PSC, ARR and CNT re-anchor the counter at the count it
         had, keeping the prescaler's phase; SR leaves the counting alone; DIER and CCR1
         re-plan the compare match."""
+        offset = address - self.base
+        if offset == CCR1 and size_bytes == 4 and self.wake is None:
+            # Every delay() arms the alarm: the bank's word write and flush_native inline.
+            native = self.native
+            if native is not None and native.pending_clear:
+                self.flush_native()
+            self.bank.values[CCR1] = value & _COUNTER_MASK
+            self._schedule_match(now_cycles)
+            return
         self.take_back_from_wake()
         self.flush_native()
-        offset = address - self.base
         if offset not in _COUNTING_REGISTERS:
             super().write(address, size_bytes, value, now_cycles)
             if offset in (DIER, CCR1):
@@ -319,12 +327,22 @@ class BasicTimer(RegisterDevice):
         no event for the next period behind, which the next CCR1 write would cancel: a
         cancelled event stays in the scheduler's heap until its cycle, and an alarm per
         step would pile up thousands of them a period ahead."""
-        if self._match is not None:
-            self._match.cancel()
+        match = self._match
+        if match is not None:
+            match.cancel()
             self._match = None
-        if not self.bank.values[DIER] & DIER_CC1IE or self.bank.values[CCR1] == 0:
+        values = self.bank.values
+        target, top = values[CCR1], values[ARR]
+        if not values[DIER] & DIER_CC1IE or target == 0:
             return
-        cycle = self.next_match_cycle(now_cycles)
+        if not values[CR] & 1 or target > top:  # next_match_cycle, inline
+            cycle = None
+        else:
+            prescale = values[PSC] + 1
+            elapsed = now_cycles - self._anchor_cycle
+            count = (self._anchor_count + elapsed // prescale) % (top + 1)
+            cycle = now_cycles - elapsed % prescale + ((target - count) % (top + 1) or top + 1) \
+                * prescale
         overflow = self._overflow
         if cycle is not None and (overflow is None or cycle < overflow.cycle):
             self._match = self._scheduler.schedule(cycle, self._on_match,
