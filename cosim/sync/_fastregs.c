@@ -10,7 +10,9 @@
  * bits wait in pending_clear until Python folds them in (BasicTimer.flush_native), as
  * _fastio.c's clears do. A UART's SR and CR change only at its events and register
  * writes, which Python handles and mirrors into the UART's record, so their reads need no
- * instant. Whatever else comes (another register, a sub-word access, a replay, an access
+ * instant. A UART's DR write while a frame is on the wire and the holding register is
+ * empty (Serial's every byte but a burst's first) schedules nothing: it is timed, logged
+ * for Python (Uart.tx_writes) and put in the holding register, all in the record. Whatever else comes (another register, a sub-word access, a replay, an access
  * the registers cannot time, the native wake holding a timer's overflows) goes to the
  * Python callback unchanged. Integer cycles throughout.
  */
@@ -22,6 +24,11 @@
 #define FR_TIMER_SR 0x10u
 #define FR_UART_SR 0x04u
 #define FR_UART_CR 0x08u
+#define FR_UART_DR 0x00u
+#define FR_UART_LOG 32
+#define FR_UART_TE 0x1u
+#define FR_UART_TXE 0x1u
+#define FR_UART_TC 0x2u
 
 typedef uint64_t (*fr_py_read_fn)(void *uc, uint64_t offset, unsigned size, void *user);
 typedef void (*fr_py_write_fn)(void *uc, uint64_t offset, unsigned size, uint64_t value,
@@ -40,6 +47,9 @@ typedef struct {
 /* Mirrored by UartMirror in fastregs.py. */
 typedef struct {
     uint32_t sr, cr;
+    uint32_t shifter_busy, holding_full, holding, log_len;
+    uint64_t log_cycles[FR_UART_LOG];   /* DR writes served here: (cycle, byte) */
+    uint32_t log_bytes[FR_UART_LOG];
 } fr_uart;
 
 /* Mirrored by RegisterRegion in fastregs.py. */
@@ -99,12 +109,36 @@ uint64_t fr_mmio_read(void *uc, uint64_t offset, unsigned size, void *user)
     return region->py_read(uc, offset, size, NULL);
 }
 
+/* Uart._write_dr for a byte that goes to the empty holding register: 1 when served. */
+static int uart_write_dr(fr_region *region, fr_uart *uart, uint64_t offset, uint32_t value)
+{
+    if (!(uart->cr & FR_UART_TE) || !uart->shifter_busy || uart->holding_full ||
+        uart->log_len >= FR_UART_LOG || *region->replay_flag)
+        return 0;
+    int64_t cycle = region->locate(region->cpu, (uint32_t)(region->page + offset), 1, value);
+    if (cycle < 0)
+        return 0;
+    uart->log_cycles[uart->log_len] = (uint64_t)cycle;
+    uart->log_bytes[uart->log_len++] = value & 0xFFu;
+    uart->holding = value & 0xFFu;
+    uart->holding_full = 1;
+    uart->sr &= ~(FR_UART_TC | FR_UART_TXE);
+    return 1;
+}
+
 void fr_mmio_write(void *uc, uint64_t offset, unsigned size, uint64_t value, void *user)
 {
     fr_region *region = user;
-    fr_timer *timer = region->timers[(offset >> 10) & (FR_SLOTS_PER_PAGE - 1)];
+    unsigned slot = (unsigned)(offset >> 10) & (FR_SLOTS_PER_PAGE - 1);
+    fr_timer *timer = region->timers[slot];
+    fr_uart *uart = region->uarts[slot];
     if (timer != NULL && size == 4 && (offset & 0x3FFu) == FR_TIMER_SR) {
         timer->pending_clear |= (uint32_t)value;
+        region->native_accesses++;
+        return;
+    }
+    if (uart != NULL && size == 4 && (offset & 0x3FFu) == FR_UART_DR &&
+        uart_write_dr(region, uart, offset, (uint32_t)value)) {
         region->native_accesses++;
         return;
     }

@@ -28,6 +28,7 @@ from cosim.iss.unicorn_calls import native_helper
 
 ENV_VAR = "COSIM_FASTREGS"
 SLOTS_PER_PAGE = 4
+UART_LOG = 32  # as _fastregs.c's FR_UART_LOG
 PAGE_BYTES = 4096
 _u32, _u64, _ptr = ctypes.c_uint32, ctypes.c_uint64, ctypes.c_void_p
 
@@ -43,9 +44,12 @@ class TimerMirror(ctypes.Structure):
 
 
 class UartMirror(ctypes.Structure):
-    """``fr_uart`` of _fastregs.c: a UART's SR and CR as Python keeps them."""
+    """``fr_uart`` of _fastregs.c: a UART's SR and CR as Python keeps them, the shifter's
+    and the holding register's state, and the DR writes C served, for Python to log."""
 
-    _fields_ = (("sr", _u32), ("cr", _u32))
+    _fields_ = (("sr", _u32), ("cr", _u32), ("shifter_busy", _u32), ("holding_full", _u32),
+                ("holding", _u32), ("log_len", _u32), ("log_cycles", _u64 * UART_LOG),
+                ("log_bytes", _u32 * UART_LOG))
 
 
 class RegisterRegion(ctypes.Structure):

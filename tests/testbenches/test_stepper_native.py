@@ -229,14 +229,17 @@ def test_native_timer_and_uart_registers_give_what_python_gives(
     assert served is not None and {t.name for t in served.timers} == {"TIM0", "TIM1"}
     assert [uart.name for uart in served.uarts] == ["UART0"]
     native_accesses, _passed = served.counts()
-    # TIM1's CNT reads and SR clears, UART0's SR and CR reads (CCR1, DR and CR writes
-    # are Python's)
+    # TIM1's CNT reads and SR clears, UART0's SR and CR reads and DR writes into the
+    # holding register (CCR1 and CR writes are Python's)
     assert native_accesses > 600
     assert_same_run(native, python)
     assert _timer_state(native.simulation) == _timer_state(python.simulation)
     assert python.simulation.devices["TIM1"].matches   # the alarms did ring
     uarts = (native.simulation.devices["UART0"], python.simulation.devices["UART0"])
     assert uarts[0].transmitted == uarts[1].transmitted and len(uarts[0].transmitted) > 50
+    # The DR writes C put in the holding register, logged at the cycles Python gives.
+    assert uarts[0].tx_writes == uarts[1].tx_writes and uarts[0].mirror.log_len == 0
+    assert uarts[0]._holding == uarts[1]._holding
     assert uarts[0].sr == uarts[1].sr == uarts[0].mirror.sr
     assert uarts[0].bank.values == uarts[1].bank.values
     assert uarts[0].mirror.cr == uarts[0].bank.values[0x08]

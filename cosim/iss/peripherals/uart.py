@@ -36,8 +36,11 @@ Registers (offsets from the base):
   0x08 CR   TE(0) RE(1) TXEIE(2) TCIE(3) RXNEIE(4) (timed write)
   0x0C BRR  bit time in CPU cycles (24 bits, 0 reads as 0 but counts as 1)
 
-SR and CR reads can be served natively (:mod:`cosim.sync.fastregs`): with a ``mirror``
-record (fields ``sr`` and ``cr``), every change of either is written there too.
+SR and CR reads can be served natively (:mod:`cosim.sync.fastregs`), and DR writes
+into the empty holding register while a frame is on the wire: with a ``mirror`` record,
+SR and the holding register live in it (C changes them too), CR and whether the shifter
+is busy are written there at every change, and the DR writes C served wait in its log
+until :attr:`tx_writes` or the next DR write in Python folds them in.
 """
 
 from __future__ import annotations
@@ -81,6 +84,8 @@ class UartRxSource(Protocol):
 class Uart(RegisterDevice):
     """The UART; connect TX sinks and RX sources with :meth:`connect`."""
 
+    _held: int | None  # the holding register while no mirror holds it
+
     def __init__(self, name: str, base: int, *, scheduler: CycleScheduler,
                  irq: IrqLine | None, clock_hz: int, baud: int = 115200) -> None:
         self.scheduler = scheduler
@@ -97,7 +102,8 @@ class Uart(RegisterDevice):
     @property
     def sr(self) -> int:
         """The status flags (TXE TC RXNE OVR)."""
-        return self._sr
+        mirror = self.mirror
+        return self._sr if mirror is None else mirror.sr
 
     @sr.setter
     def sr(self, flags: int) -> None:
@@ -106,21 +112,53 @@ class Uart(RegisterDevice):
         if mirror is not None:
             mirror.sr = flags
 
+    @property
+    def _holding(self) -> int | None:
+        mirror = self.mirror
+        if mirror is None:
+            return self._held
+        return mirror.holding if mirror.holding_full else None
+
+    @_holding.setter
+    def _holding(self, byte: int | None) -> None:
+        self._held = byte
+        mirror = self.mirror
+        if mirror is not None:
+            mirror.holding_full, mirror.holding = int(byte is not None), byte or 0
+
+    @property
+    def tx_writes(self) -> list[tuple[int, int]]:
+        """(cycle, byte) of every accepted DR write."""
+        mirror = self.mirror
+        if mirror is not None and mirror.log_len:
+            self._fold_tx_log(mirror)
+        return self._tx_writes
+
+    def _fold_tx_log(self, mirror: Any) -> None:
+        count = mirror.log_len
+        self._tx_writes += zip(mirror.log_cycles[:count], mirror.log_bytes[:count],
+                               strict=True)
+        mirror.log_len = 0
+
     def mirror_registers(self, mirror: Any) -> None:
-        """Keep SR and CR in ``mirror`` (fields ``sr``, ``cr``) from now on."""
-        self.mirror = mirror
+        """Keep SR, CR, the holding register and the shifter's state in ``mirror`` (a
+        ``UartMirror``) from now on."""
         mirror.sr, mirror.cr = self._sr, self.bank.values[CR]
+        mirror.holding_full, mirror.holding = int(self._held is not None), self._held or 0
+        mirror.shifter_busy, mirror.log_len = int(self._shifter is not None), 0
+        self.mirror = mirror
 
     def _init_state(self) -> None:
         self.sr = SR_TXE | SR_TC
         self.rdr = 0
         self._shifter: int | None = None
-        self._holding: int | None = None
+        self._held = None  # the holding register (in the mirror while there)
+        self._holding = None
         self._tx_event: ScheduledEvent | None = None
         self._rx_queue: deque[int] = deque()
         self._rx_byte: int | None = None  # the frame on the RX wire
         self._rx_event: ScheduledEvent | None = None
-        self.tx_writes: list[tuple[int, int]] = []    # (cycle, byte) of accepted DR writes
+        self._tx_writes: list[tuple[int, int]] = []   # (cycle, byte) of accepted DR writes
         self.transmitted: list[tuple[int, int]] = []  # (completion cycle, byte)
         self.received: list[tuple[int, int]] = []     # (cycle, byte) taken into DR
         self.overruns: list[tuple[int, int]] = []     # (cycle, lost byte)
@@ -161,9 +199,10 @@ class Uart(RegisterDevice):
         for event in (self._tx_event, self._rx_event):
             if event is not None:
                 event.cancel()
+        mirror, self.mirror = self.mirror, None
         self._init_state()
-        if self.mirror is not None:
-            self.mirror.cr = self.bank.values[CR]
+        if mirror is not None:
+            self.mirror_registers(mirror)
         for source in self.rx_sources:
             source.start(self, 0)
 
@@ -242,7 +281,10 @@ class Uart(RegisterDevice):
         if not self._cr & CR_TE:
             return
         byte = value & 0xFF
-        self.tx_writes.append((now_cycles, byte))
+        mirror = self.mirror
+        if mirror is not None and mirror.log_len:
+            self._fold_tx_log(mirror)  # (the bytes C took came first)
+        self._tx_writes.append((now_cycles, byte))
         self.sr &= ~SR_TC
         if self._shifter is None:
             self._start_tx(byte, now_cycles)
@@ -258,6 +300,8 @@ class Uart(RegisterDevice):
 
     def _start_tx(self, byte: int, cycle: int) -> None:
         self._shifter = byte
+        if self.mirror is not None:
+            self.mirror.shifter_busy = 1
         self._tx_event = self.scheduler.schedule(cycle + self.frame_cycles, self._tx_done,
                                                  name=f"{self.name} TX")
 
@@ -274,6 +318,8 @@ class Uart(RegisterDevice):
             self._raise(SR_TXE)
         else:
             self._shifter = None
+            if self.mirror is not None:
+                self.mirror.shifter_busy = 0
             self._tx_event = None
             self.sr |= SR_TC
             self._raise(SR_TC)
