@@ -35,6 +35,12 @@ Registers (offsets from the base):
   0x04 SR   TXE(0, RO) TC(1, W1C) RXNE(2, RO) OVR(3, W1C)
   0x08 CR   TE(0) RE(1) TXEIE(2) TCIE(3) RXNEIE(4) (timed write)
   0x0C BRR  bit time in CPU cycles (24 bits, 0 reads as 0 but counts as 1)
+
+SR and CR reads can be served natively (:mod:`cosim.sync.fastregs`), and DR writes
+into the empty holding register while a frame is on the wire: with a ``mirror`` record,
+SR and the holding register live in it (C changes them too), CR and whether the shifter
+is busy are written there at every change, and the DR writes C served wait in its log
+until :attr:`tx_writes` or the next DR write in Python folds them in.
 """
 
 from __future__ import annotations
@@ -78,6 +84,8 @@ class UartRxSource(Protocol):
 class Uart(RegisterDevice):
     """The UART; connect TX sinks and RX sources with :meth:`connect`."""
 
+    _held: int | None  # the holding register while no mirror holds it
+
     def __init__(self, name: str, base: int, *, scheduler: CycleScheduler,
                  irq: IrqLine | None, clock_hz: int, baud: int = 115200) -> None:
         self.scheduler = scheduler
@@ -87,19 +95,70 @@ class Uart(RegisterDevice):
         self._reset_brr = bit_cycles_for(clock_hz, baud)
         self.tx_sinks: list[UartTxSink] = []
         self.rx_sources: list[UartRxSource] = []
+        self.mirror: Any = None  # a UartMirror while SR and CR reads are served natively
         self._init_state()
         super().__init__(name, base)
+
+    @property
+    def sr(self) -> int:
+        """The status flags (TXE TC RXNE OVR)."""
+        mirror = self.mirror
+        return self._sr if mirror is None else mirror.sr
+
+    @sr.setter
+    def sr(self, flags: int) -> None:
+        self._sr = flags
+        mirror = self.mirror
+        if mirror is not None:
+            mirror.sr = flags
+
+    @property
+    def _holding(self) -> int | None:
+        mirror = self.mirror
+        if mirror is None:
+            return self._held
+        return mirror.holding if mirror.holding_full else None
+
+    @_holding.setter
+    def _holding(self, byte: int | None) -> None:
+        self._held = byte
+        mirror = self.mirror
+        if mirror is not None:
+            mirror.holding_full, mirror.holding = int(byte is not None), byte or 0
+
+    @property
+    def tx_writes(self) -> list[tuple[int, int]]:
+        """(cycle, byte) of every accepted DR write."""
+        mirror = self.mirror
+        if mirror is not None and mirror.log_len:
+            self._fold_tx_log(mirror)
+        return self._tx_writes
+
+    def _fold_tx_log(self, mirror: Any) -> None:
+        count = mirror.log_len
+        self._tx_writes += zip(mirror.log_cycles[:count], mirror.log_bytes[:count],
+                               strict=True)
+        mirror.log_len = 0
+
+    def mirror_registers(self, mirror: Any) -> None:
+        """Keep SR, CR, the holding register and the shifter's state in ``mirror`` (a
+        ``UartMirror``) from now on."""
+        mirror.sr, mirror.cr = self._sr, self.bank.values[CR]
+        mirror.holding_full, mirror.holding = int(self._held is not None), self._held or 0
+        mirror.shifter_busy, mirror.log_len = int(self._shifter is not None), 0
+        self.mirror = mirror
 
     def _init_state(self) -> None:
         self.sr = SR_TXE | SR_TC
         self.rdr = 0
         self._shifter: int | None = None
-        self._holding: int | None = None
+        self._held = None  # the holding register (in the mirror while there)
+        self._holding = None
         self._tx_event: ScheduledEvent | None = None
         self._rx_queue: deque[int] = deque()
         self._rx_byte: int | None = None  # the frame on the RX wire
         self._rx_event: ScheduledEvent | None = None
-        self.tx_writes: list[tuple[int, int]] = []    # (cycle, byte) of accepted DR writes
+        self._tx_writes: list[tuple[int, int]] = []   # (cycle, byte) of accepted DR writes
         self.transmitted: list[tuple[int, int]] = []  # (completion cycle, byte)
         self.received: list[tuple[int, int]] = []     # (cycle, byte) taken into DR
         self.overruns: list[tuple[int, int]] = []     # (cycle, lost byte)
@@ -140,7 +199,10 @@ class Uart(RegisterDevice):
         for event in (self._tx_event, self._rx_event):
             if event is not None:
                 event.cancel()
+        mirror, self.mirror = self.mirror, None
         self._init_state()
+        if mirror is not None:
+            self.mirror_registers(mirror)
         for source in self.rx_sources:
             source.start(self, 0)
 
@@ -198,6 +260,8 @@ class Uart(RegisterDevice):
                 self._write_dr(value, now_cycles)
             return
         super().write(address, size_bytes, value, now_cycles)
+        if offset & ~3 == CR and self.mirror is not None:
+            self.mirror.cr = self.bank.values[CR]
 
     def _read_dr(self, _now: int) -> int:
         self.sr &= ~SR_RXNE
@@ -217,7 +281,10 @@ class Uart(RegisterDevice):
         if not self._cr & CR_TE:
             return
         byte = value & 0xFF
-        self.tx_writes.append((now_cycles, byte))
+        mirror = self.mirror
+        if mirror is not None and mirror.log_len:
+            self._fold_tx_log(mirror)  # (the bytes C took came first)
+        self._tx_writes.append((now_cycles, byte))
         self.sr &= ~SR_TC
         if self._shifter is None:
             self._start_tx(byte, now_cycles)
@@ -233,6 +300,8 @@ class Uart(RegisterDevice):
 
     def _start_tx(self, byte: int, cycle: int) -> None:
         self._shifter = byte
+        if self.mirror is not None:
+            self.mirror.shifter_busy = 1
         self._tx_event = self.scheduler.schedule(cycle + self.frame_cycles, self._tx_done,
                                                  name=f"{self.name} TX")
 
@@ -249,6 +318,8 @@ class Uart(RegisterDevice):
             self._raise(SR_TXE)
         else:
             self._shifter = None
+            if self.mirror is not None:
+                self.mirror.shifter_busy = 0
             self._tx_event = None
             self.sr |= SR_TC
             self._raise(SR_TC)
