@@ -19,7 +19,6 @@ returns in the order they happened.
 from __future__ import annotations
 
 import ctypes
-import os
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +27,7 @@ from unicorn.unicorn_py3.unicorn import uclib
 
 from cosim.iss.timing.clock import ClockState
 from cosim.iss.unicorn_calls import address_of, engine_handle, native_helper
+from cosim.switches import switch_on
 
 MAX_RETURNED = 64  # as _fastreturn.h's FAST_MAX_RETURNED
 ENTERED = 0x80000000  # a log item that is an entry (the native wake's), not a return
@@ -158,8 +158,7 @@ class FastReturn:
 
 def fast_paths_enabled() -> bool:
     """False when ``COSIM_FASTIO`` is 0 (off, no, false): every native fast path off."""
-    return os.environ.get(FASTIO_ENV_VAR, "1").strip().lower() not in ("0", "off", "no",
-                                                                         "false")
+    return switch_on(FASTIO_ENV_VAR)
 
 
 def fast_return_for(cpu: Any) -> FastReturn | None:

@@ -21,7 +21,6 @@ replays the exception log: the wake returns to Python each time the log fills.
 from __future__ import annotations
 
 import ctypes
-import os
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +31,7 @@ from unicorn.unicorn_py3.unicorn import uclib
 from cosim.iss.fast_return import fast_paths_enabled
 from cosim.iss.peripherals.timer import BasicTimer
 from cosim.iss.unicorn_calls import address_of, bare_function, engine_handle, native_helper
+from cosim.switches import switch_on
 
 WAKE_ENV_VAR = "COSIM_NATIVE_WAKE"  # "0": every wake in Python
 MAX_TIMERS = 4  # as _wake.c's WAKE_MAX_TIMERS
@@ -88,8 +88,7 @@ class WakeState(ctypes.Structure):
 
 def wake_enabled() -> bool:
     """False when ``COSIM_NATIVE_WAKE`` is 0 (off, no, false) or every fast path is off."""
-    value = os.environ.get(WAKE_ENV_VAR, "1").strip().lower()
-    return value not in ("0", "off", "no", "false") and fast_paths_enabled()
+    return switch_on(WAKE_ENV_VAR) and fast_paths_enabled()
 
 
 def _wake_library() -> ctypes.CDLL | None:

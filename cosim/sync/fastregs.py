@@ -17,7 +17,6 @@ Python, the reference.
 from __future__ import annotations
 
 import ctypes
-import os
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +24,7 @@ from cosim.iss.peripherals.timer import BasicTimer
 from cosim.iss.peripherals.uart import Uart
 from cosim.iss.raw_callbacks import NativeMmio
 from cosim.iss.unicorn_calls import native_helper
+from cosim.switches import switch_on
 
 ENV_VAR = "COSIM_FASTREGS"
 SLOTS_PER_PAGE = 4
@@ -64,7 +64,7 @@ class RegisterRegion(ctypes.Structure):
 
 def fastregs_enabled() -> bool:
     """``COSIM_FASTREGS``: on unless "0", "off", "no" or "false"."""
-    return os.environ.get(ENV_VAR, "1").strip().lower() not in ("0", "off", "no", "false")
+    return switch_on(ENV_VAR)
 
 
 def fastregs_library() -> ctypes.CDLL | None:

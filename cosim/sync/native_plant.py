@@ -17,7 +17,6 @@ every exception return in Python too: :mod:`cosim.iss.fast_return`).
 from __future__ import annotations
 
 import ctypes
-import os
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -30,6 +29,7 @@ from cosim.analog.solvers.zoh_discretisation import ZohDiscretisation
 from cosim.iss.fast_return import FASTIO_ENV_VAR
 from cosim.iss.scheduler import CycleScheduler
 from cosim.iss.unicorn_calls import native_helper
+from cosim.switches import OFF_VALUES, switch_value
 from cosim.sync.plant_runner import PlantRunner
 
 MAX_STATES, MAX_INPUTS, MAX_OUTPUTS = 16, 8, 16  # as _fastio.c's FIO_MAX_*
@@ -66,8 +66,8 @@ class FastIoState(ctypes.Structure):
 
 def fastio_mode() -> str:
     """``COSIM_FASTIO``: "all" (default), "plant" or "off"."""
-    value = os.environ.get(FASTIO_ENV_VAR, "1").strip().lower()
-    if value in ("0", "off", "no", "false"):
+    value = switch_value(FASTIO_ENV_VAR)
+    if value in OFF_VALUES:
         return "off"
     if value == "plant":
         return "plant"

@@ -20,7 +20,6 @@ or an event wired to the firmware hands the runner to PlantRunner's code for goo
 from __future__ import annotations
 
 import ctypes
-import os
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +32,7 @@ from cosim.analog.solvers.base import SolverError
 from cosim.analog.solvers.dopri import Dopri5
 from cosim.iss.scheduler import CycleScheduler
 from cosim.iss.unicorn_calls import native_helper
+from cosim.switches import OFF_VALUES, switch_value
 from cosim.sync.native_plant import _Listeners
 from cosim.sync.plant_runner import PlantEventRecord, PlantRunner
 
@@ -65,8 +65,8 @@ class StepperState(ctypes.Structure):
 
 def fastgpio_mode() -> str:
     """``COSIM_FASTGPIO``: "all" (default), "plant" or "off"."""
-    value = os.environ.get(ENV_VAR, "1").strip().lower()
-    if value in ("0", "off", "no", "false"):
+    value = switch_value(ENV_VAR)
+    if value in OFF_VALUES:
         return "off"
     return "plant" if value == "plant" else "all"
 

@@ -23,7 +23,6 @@ mid-way).
 from __future__ import annotations
 
 import ctypes
-import os
 from pathlib import Path
 from typing import Any
 
@@ -37,11 +36,11 @@ from cosim.iss.raw_callbacks import NativeMmio
 from cosim.iss.timing.clock import ClockState
 from cosim.iss.timing.cost_model import BlockFlags
 from cosim.iss.unicorn_calls import address_of, engine_handle, native_helper
+from cosim.switches import switch_on
 
 MAX_CANDIDATES = 8  # as _timedwrite.c's TW_MAX_CANDIDATES
 PLAN_SLOTS = 64
 MAX_REGISTERS = 8
-_OFF_VALUES = ("0", "off", "no", "false")
 _IT_BLOCK = int(BlockFlags.IT_BLOCK)
 _PLAN = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_uint32, ctypes.c_uint32)
 _APPLY = ctypes.CFUNCTYPE(None, ctypes.c_uint64, ctypes.c_uint64, ctypes.c_uint64)
@@ -118,9 +117,8 @@ class _ReplayFlags:
 def timing_library() -> ctypes.CDLL | None:
     """``_timedwrite`` when built and not switched off (``COSIM_NATIVE_TIMING=0`` or
     ``COSIM_FASTIO=0``), else None."""
-    for variable in ("COSIM_FASTIO", "COSIM_NATIVE_TIMING"):
-        if os.environ.get(variable, "1").strip().lower() in _OFF_VALUES:
-            return None
+    if not (switch_on("COSIM_FASTIO") and switch_on("COSIM_NATIVE_TIMING")):
+        return None
     library = native_helper(Path(__file__).resolve().parent, "_timedwrite")
     if library is None:
         return None
@@ -136,7 +134,7 @@ def direct_stores_enabled() -> bool:
     """Whether a DAC's C-timed DR store is applied by the DAC in one call
     (``Dac.direct_dr_store``) rather than through ``MmioAccesses.apply_timed_write`` and
     the device's layers (``COSIM_DIRECT_DAC=0``: the layers; the same run either way)."""
-    return os.environ.get("COSIM_DIRECT_DAC", "1").strip().lower() not in _OFF_VALUES
+    return switch_on("COSIM_DIRECT_DAC")
 
 
 class TimedWrites:

@@ -9,7 +9,6 @@ from __future__ import annotations
 import gc
 import json
 import math
-import os
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -17,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from cosim.iss.cpu import RunResult, StopKind
+from cosim.switches import switch_on
 from cosim.sync.simulation import Simulation
 from cosim.testbench import metrics as metric_kinds
 from cosim.testbench import plots
@@ -29,7 +29,6 @@ RunDriver = Callable[[Simulation, int], RunResult]  # runs the simulation to a c
 # Enough for the 30-character progress bar (and the sweep's deadline check): every slice
 # end stops the CPU at its exact cycle, which at 200 slices cost ~6 % of a 20 ms disk seek.
 PROGRESS_SLICES = 50
-_OFF_VALUES = ("0", "off", "no", "false")
 
 
 @dataclass(frozen=True)
@@ -147,8 +146,7 @@ def run_variant(bench: Testbench, *, driver: RunDriver | None = None,
     # heap cost a 20 ms disk seek up to a third of its wall time. The run's own objects
     # are collected as usual; the rest is collected after (COSIM_GC_FREEZE=0: not set
     # aside). A heap the caller froze already (before a fork, say) stays as it was.
-    freeze = (os.environ.get("COSIM_GC_FREEZE", "1").strip().lower() not in _OFF_VALUES
-              and gc.get_freeze_count() == 0)
+    freeze = switch_on("COSIM_GC_FREEZE") and gc.get_freeze_count() == 0
     if freeze:
         gc.freeze()
     try:

@@ -13,13 +13,14 @@ from __future__ import annotations
 
 import ctypes
 import functools
-import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 from scipy.integrate import RK45
+
+from cosim.switches import switch_on
 
 MAX_STATES = 8
 MAX_EVENTS = 4
@@ -93,8 +94,8 @@ def _library() -> ctypes.CDLL | None:
 
 
 def available() -> bool:
-    """Whether the native library was built and ``COSIM_NATIVE_PLANT`` is not ``0``."""
-    return os.environ.get("COSIM_NATIVE_PLANT", "1") != "0" and _library() is not None
+    """Whether the native library was built and ``COSIM_NATIVE_PLANT`` is not off."""
+    return switch_on("COSIM_NATIVE_PLANT") and _library() is not None
 
 
 @functools.cache

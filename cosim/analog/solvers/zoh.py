@@ -13,7 +13,6 @@ values are the same bits, so where a crossing is found does not change.
 from __future__ import annotations
 
 import math
-import os
 from typing import Any
 
 import numpy as np
@@ -35,6 +34,7 @@ from cosim.analog.solvers.zoh_native import (
     native_advance_list,
     output_matrix,
 )
+from cosim.switches import switch_on
 
 # Half a time constant of the fastest mode (about 1/12 of the period of an oscillatory
 # one) between event samples: an event function cannot cross zero and come back inside
@@ -43,7 +43,6 @@ _SAMPLES_PER_FASTEST_TIME_CONSTANT = 2.0
 # Linear forms whose discretisation is kept: a plant with two bridges, friction and stop
 # modes switches among about 50 (each costs ~130 µs to rebuild, a few kB to keep).
 _FORMS_KEPT = 64
-_OFF_VALUES = ("0", "off", "no", "false")
 # Compiled affine event sets kept (one per plant mode, typically).
 _EVENT_SETS_KEPT = 64
 
@@ -71,8 +70,7 @@ class ZohSolver:
                  event_time_tolerance_s: float = 1e-15, max_events: int = 10_000,
                  native: bool | None = None, shared: bool | None = None) -> None:
         self.cache_size = cache_size
-        self.shared = shared if shared is not None else \
-            os.environ.get("COSIM_SHARED_ZOH", "1").strip().lower() not in _OFF_VALUES
+        self.shared = shared if shared is not None else switch_on("COSIM_SHARED_ZOH")
         self.fast_path = fast_path
         self.max_condition = max_condition
         self.max_event_samples = max_event_samples

@@ -15,13 +15,13 @@ matrix product may sum in another order), which the tests bound.
 from __future__ import annotations
 
 import importlib
-import os
 from collections.abc import Callable, Sequence
 from types import ModuleType
 
 import numpy as np
 
 from cosim.analog.plant import AffineEvent, LinearForm, Plant
+from cosim.switches import switch_on
 
 NativeAdvance = Callable[[np.ndarray, int, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                           np.ndarray, np.ndarray], int]
@@ -31,7 +31,6 @@ NO_OUTPUTS = np.zeros(0)
 NO_OUTPUTS.setflags(write=False)
 
 MAX_STATES, MAX_INPUTS, MAX_EVENTS = 32, 8, 16  # as _zohscan.c's ZS_MAX_*
-_OFF_VALUES = ("0", "off", "no", "false")
 
 
 def _module() -> ModuleType | None:
@@ -44,9 +43,7 @@ def _module() -> ModuleType | None:
 def native_advance() -> NativeAdvance | None:
     """The C step-and-scan, or None: not built, or switched off by ``COSIM_NATIVE_PLANT=0``
     or ``COSIM_FASTIO=0``."""
-    if os.environ.get("COSIM_NATIVE_PLANT", "1").strip().lower() in _OFF_VALUES:
-        return None
-    if os.environ.get("COSIM_FASTIO", "1").strip().lower() in _OFF_VALUES:
+    if not (switch_on("COSIM_NATIVE_PLANT") and switch_on("COSIM_FASTIO")):
         return None
     module = _module()
     if module is None:
@@ -67,7 +64,7 @@ def native_advance_list() -> NativeAdvanceList | None:
     ``advance`` and ``y.tolist()``: the same floats)."""
     if native_advance() is None:
         return None
-    if os.environ.get("COSIM_NATIVE_OUTPUT_LIST", "1").strip().lower() in _OFF_VALUES:
+    if not switch_on("COSIM_NATIVE_OUTPUT_LIST"):
         return None
     module = _module()
     advance_list: NativeAdvanceList | None = getattr(module, "advance_list", None)

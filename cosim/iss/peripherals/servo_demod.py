@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import ctypes
 import math
-import os
 from fractions import Fraction
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -49,13 +48,13 @@ from cosim.iss.peripherals.ports import AnalogSource
 from cosim.iss.scheduler import CycleScheduler, ScheduledEvent
 from cosim.iss.system.registers import Access, Register, RegisterBank
 from cosim.iss.unicorn_calls import native_helper
+from cosim.switches import switch_on
 
 CR_EN, CR_IE = 1, 2
 SR_MARK, SR_OVR = 1, 2
 PES_ONE_TRACK = 1 << 16
 CR, SR, TRACK, PES, COUNT, PERIOD, MARKS, STAMP = range(0, 0x20, 4)
 WORD = 0xFFFFFFFF
-_OFF_VALUES = ("0", "off", "no", "false")
 
 
 class ServoRegisters(ctypes.Structure):
@@ -74,9 +73,8 @@ _library: list[ctypes.CDLL | None] = []
 def native_library() -> ctypes.CDLL | None:
     """``_servoregs`` when built and not switched off (``COSIM_FASTIO=0`` or
     ``COSIM_NATIVE_SERVO=0``, read at each call), else None."""
-    for variable in ("COSIM_FASTIO", "COSIM_NATIVE_SERVO"):
-        if os.environ.get(variable, "1").strip().lower() in _OFF_VALUES:
-            return None
+    if not (switch_on("COSIM_FASTIO") and switch_on("COSIM_NATIVE_SERVO")):
+        return None
     if not _library:
         library = native_helper(Path(__file__).resolve().parent, "_servoregs")
         if library is not None and \

@@ -41,6 +41,7 @@ from cosim.iss.unicorn_calls import (
     native_helper,
     unicorn_patch_level,
 )
+from cosim.switches import switch_on
 
 CLOCK_ENV_VAR = "COSIM_CLOCK"
 INLINE_CLOCK_ENV_VAR = "COSIM_INLINE_CLOCK"
@@ -214,7 +215,7 @@ class CycleClock:
         """Switch to the inline clock (counting blocks when ``profiling``) where the
         Unicorn build offers it; whether it did. Drops all translated code."""
         assert self._library is not None
-        if os.environ.get(INLINE_CLOCK_ENV_VAR, "1") == "0" or not self._state_inside_cpu:
+        if not switch_on(INLINE_CLOCK_ENV_VAR) or not self._state_inside_cpu:
             return False
         status = self._library.cc_inline_attach(
             engine_handle(self._uc), ctypes.byref(self.state),
