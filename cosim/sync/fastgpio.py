@@ -21,23 +21,20 @@ from typing import Any
 
 from unicorn.unicorn_py3.unicorn import uclib
 
-from cosim.iss.access_locator import register_id
 from cosim.iss.cpu import Cpu
 from cosim.iss.peripherals.gpio import PINS, GpioPort
 from cosim.iss.peripherals.ports import UNCONNECTED
 from cosim.iss.raw_callbacks import NativeMmio
 from cosim.iss.timing.clock import ClockState
-from cosim.iss.timing.cost_model import BlockFlags
 from cosim.iss.unicorn_calls import address_of, engine_handle
+from cosim.sync.access_plans import block_plan
 from cosim.sync.fastregs import FastRegisters, fastregs_enabled, fastregs_library
 from cosim.sync.native_stepper import NativeStepperRunner, fastgpio_library, fastgpio_mode
 from cosim.sync.ports import PlantInputPort
 
-MAX_CANDIDATES = 8  # as _fastgpio.c's FG_MAX_CANDIDATES
 PORTS_PER_PAGE = 4
 PAGE_BYTES = 4096
 SINK_NONE, SINK_PYTHON = -2, -1
-_IT_BLOCK = int(BlockFlags.IT_BLOCK)
 _PLAN = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_uint32, ctypes.c_uint32, ctypes.c_uint32)
 # int64_t fg_cycle_of_access(fg_cpu *, uint32_t address, uint32_t is_write, uint32_t value)
 _LOCATE = ctypes.CFUNCTYPE(ctypes.c_int64, ctypes.c_void_p, ctypes.c_uint32, ctypes.c_uint32,
@@ -76,14 +73,6 @@ class GpioRegion(ctypes.Structure):
 
     _fields_ = (("cpu", _ptr), ("page", ctypes.c_uint64), ("py_read", _ptr), ("py_write", _ptr),
                 ("ports", _ptr * PORTS_PER_PAGE))
-
-
-class _Candidate(ctypes.Structure):
-    _fields_ = (
-        ("base", ctypes.c_int32), ("index", ctypes.c_int32), ("source", ctypes.c_int32),
-        ("imm", ctypes.c_int32), ("shift", _u32), ("width_mask", _u32),
-        ("cycles_before", _u32), ("reserved", _u32),
-    )
 
 
 def _check_layouts(library: ctypes.CDLL) -> None:
@@ -198,21 +187,10 @@ class FastGpio:
     def _plan(self, block_address: int, block_size: int, is_write: int) -> int:
         # Called from C for a block it has no plan of: its candidate stores.
         try:
-            block = self._cpu.clock.costs.get(block_address, block_size)
-            operands = self._cpu.mmio.locator.candidates(block, bool(is_write))
-            candidates = (_Candidate * MAX_CANDIDATES)()
-            for k, operand in enumerate(operands[:MAX_CANDIDATES]):
-                candidates[k] = _Candidate(
-                    register_id(operand.base),
-                    register_id(operand.index) if operand.index else -1,
-                    register_id(operand.source) if operand.source else -1,
-                    operand.imm, operand.shift, operand.width_mask,
-                    block.cycles_before(operand.address), 0)
+            plan = block_plan(self._cpu, block_address, block_size, bool(is_write))
             self._lib.fg_set_plan(
                 ctypes.addressof(self.state), block_address, block_size, is_write,
-                block.cycles, 1 if int(block.flags) & _IT_BLOCK else 0,
-                int(len(operands) <= MAX_CANDIDATES), min(len(operands), MAX_CANDIDATES),
-                candidates)
+                plan.block_cycles, plan.it_block, plan.usable, plan.count, plan.candidates)
             return 0
         except BaseException:  # the access then goes to Python, which reports it
             return -1

@@ -23,7 +23,6 @@ from typing import Any
 
 from unicorn.unicorn_py3.unicorn import uclib
 
-from cosim.iss.access_locator import register_id
 from cosim.iss.cpu import Cpu
 from cosim.iss.peripherals.adc import Adc
 from cosim.iss.peripherals.dac import Dac
@@ -31,17 +30,15 @@ from cosim.iss.peripherals.timer import SR, BasicTimer
 from cosim.iss.raw_callbacks import NativeMmio
 from cosim.iss.system.registers import Access
 from cosim.iss.timing.clock import ClockState
-from cosim.iss.timing.cost_model import BlockFlags
 from cosim.iss.unicorn_calls import address_of, engine_handle
+from cosim.sync.access_plans import block_plan
 from cosim.sync.native_plant import _PLAN, NativeLinearRunner, fastio_mode
 from cosim.sync.ports import PlantInputPort, PlantOutputPort
 
-MAX_CANDIDATES = 8  # as _fastio.c's FIO_MAX_CANDIDATES
 WORDS_PER_PAGE = 1024
 MAX_DEVICES = 8
 KIND_DAC_DR, KIND_ADC_CR, KIND_W1C = 1, 2, 3  # what serves a write
 KIND_ADC_DR, KIND_ADC_SR = 1, 2  # what serves a read
-_IT_BLOCK = int(BlockFlags.IT_BLOCK)
 
 
 class FastIoDac(ctypes.Structure):
@@ -95,16 +92,6 @@ class FastIoRegion(ctypes.Structure):
         ("read_kind", ctypes.c_uint8 * WORDS_PER_PAGE),
         ("slot", ctypes.c_uint8 * WORDS_PER_PAGE),
         ("devices", ctypes.c_void_p * MAX_DEVICES),
-    )
-
-
-class _Candidate(ctypes.Structure):
-    """``fio_candidate``: one load or store of a block and how its address is formed."""
-
-    _fields_ = (
-        ("base", ctypes.c_int32), ("index", ctypes.c_int32), ("source", ctypes.c_int32),
-        ("imm", ctypes.c_int32), ("shift", ctypes.c_uint32), ("width_mask", ctypes.c_uint32),
-        ("cycles_before", ctypes.c_uint32), ("reserved", ctypes.c_uint32),
     )
 
 
@@ -249,21 +236,10 @@ class FastIo:
     def _plan(self, block_address: int, block_size: int, is_write: int) -> int:
         # Called from C for a block it has no plan of: its candidates for that direction.
         try:
-            block = self._cpu.clock.costs.get(block_address, block_size)
-            operands = self._cpu.mmio.locator.candidates(block, bool(is_write))
-            candidates = (_Candidate * MAX_CANDIDATES)()
-            usable = len(operands) <= MAX_CANDIDATES
-            for k, operand in enumerate(operands[:MAX_CANDIDATES]):
-                candidates[k] = _Candidate(
-                    register_id(operand.base),
-                    register_id(operand.index) if operand.index else -1,
-                    register_id(operand.source) if operand.source else -1,
-                    operand.imm, operand.shift, operand.width_mask,
-                    block.cycles_before(operand.address), 0)
+            plan = block_plan(self._cpu, block_address, block_size, bool(is_write))
             self._lib.fio_set_plan(
                 ctypes.addressof(self.state), block_address, block_size, is_write,
-                block.cycles, 1 if int(block.flags) & _IT_BLOCK else 0, int(usable),
-                min(len(operands), MAX_CANDIDATES), candidates)
+                plan.block_cycles, plan.it_block, plan.usable, plan.count, plan.candidates)
             return 0
         except BaseException:  # the access then goes to Python, which reports it
             return -1

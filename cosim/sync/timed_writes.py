@@ -28,32 +28,19 @@ from typing import Any
 
 from unicorn.unicorn_py3.unicorn import uclib
 
-from cosim.iss.access_locator import register_id
 from cosim.iss.bus import PAGE_BYTES
 from cosim.iss.cpu import Cpu
 from cosim.iss.peripherals.dac import Dac
 from cosim.iss.raw_callbacks import NativeMmio
 from cosim.iss.timing.clock import ClockState
-from cosim.iss.timing.cost_model import BlockFlags
 from cosim.iss.unicorn_calls import address_of, engine_handle, native_helper
 from cosim.switches import switch_on
+from cosim.sync.access_plans import MAX_CANDIDATES, Candidate, block_plan
 
-MAX_CANDIDATES = 8  # as _timedwrite.c's TW_MAX_CANDIDATES
 PLAN_SLOTS = 64
 MAX_REGISTERS = 8
-_IT_BLOCK = int(BlockFlags.IT_BLOCK)
 _PLAN = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_uint32, ctypes.c_uint32)
 _APPLY = ctypes.CFUNCTYPE(None, ctypes.c_uint64, ctypes.c_uint64, ctypes.c_uint64)
-
-
-class _Candidate(ctypes.Structure):
-    """``tw_candidate``: one store of a block and how its address is formed."""
-
-    _fields_ = (
-        ("base", ctypes.c_int32), ("index", ctypes.c_int32), ("source", ctypes.c_int32),
-        ("imm", ctypes.c_int32), ("shift", ctypes.c_uint32), ("width_mask", ctypes.c_uint32),
-        ("cycles_before", ctypes.c_uint32), ("reserved", ctypes.c_uint32),
-    )
 
 
 class _Plan(ctypes.Structure):
@@ -64,7 +51,7 @@ class _Plan(ctypes.Structure):
         ("count", ctypes.c_uint32), ("usable", ctypes.c_uint32),
         ("block_cycles", ctypes.c_uint32), ("it_block", ctypes.c_uint32),
         ("reserved0", ctypes.c_uint32), ("reserved1", ctypes.c_uint32),
-        ("candidates", _Candidate * MAX_CANDIDATES),
+        ("candidates", Candidate * MAX_CANDIDATES),
     )
 
 
@@ -240,23 +227,12 @@ class TimedWrites:
         # Called from C for a block it has no plan of: its stores, into every region (a
         # block's plan is the same whichever page it writes).
         try:
-            block = self._cpu.clock.costs.get(block_address, block_size)
-            operands = self._cpu.mmio.locator.candidates(block, True)
-            candidates = (_Candidate * MAX_CANDIDATES)()
-            usable = len(operands) <= MAX_CANDIDATES
-            for k, operand in enumerate(operands[:MAX_CANDIDATES]):
-                candidates[k] = _Candidate(
-                    register_id(operand.base),
-                    register_id(operand.index) if operand.index else -1,
-                    register_id(operand.source) if operand.source else -1,
-                    operand.imm, operand.shift, operand.width_mask,
-                    block.cycles_before(operand.address), 0)
+            plan = block_plan(self._cpu, block_address, block_size, True)
             status = 0
             for region in self._regions.values():
                 status |= self._lib.tw_set_plan(
-                    ctypes.addressof(region), block_address, block_size, block.cycles,
-                    1 if int(block.flags) & _IT_BLOCK else 0, int(usable),
-                    min(len(operands), MAX_CANDIDATES), ctypes.addressof(candidates))
+                    ctypes.addressof(region), block_address, block_size, plan.block_cycles,
+                    plan.it_block, plan.usable, plan.count, ctypes.addressof(plan.candidates))
             return 0 if status == 0 else -1
         except BaseException:  # the access then goes to Python, which reports it
             return -1
