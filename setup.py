@@ -42,6 +42,7 @@ setup(
         Extension(
             "cosim.sync._fastio",
             sources=["cosim/sync/_fastio.c"],
+            depends=["cosim/sync/_access_plan.h"],
             # No fused multiply-add: the plant's sums must round as written.
             extra_compile_args=["-O3", "-std=c99", "-ffp-contract=off"],
             libraries=["m"],
@@ -56,6 +57,7 @@ setup(
         Extension(
             "cosim.sync._timedwrite",
             sources=["cosim/sync/_timedwrite.c"],
+            depends=["cosim/sync/_access_plan.h"],
             extra_compile_args=["-O3", "-std=c99"],
             optional=True,  # without a compiler Python times every timed write
         ),
@@ -68,7 +70,8 @@ setup(
         Extension(
             "cosim.sync._fastgpio",
             sources=["cosim/sync/_fastgpio.c"],
-            depends=["cosim/analog/native/_dopri.c"],  # included: the same DOPRI5 code
+            # included: the same DOPRI5 code, and the access locator
+            depends=["cosim/analog/native/_dopri.c", "cosim/sync/_access_plan.h"],
             # The flags of _dopri: the same roundings as the Python stepper runner.
             extra_compile_args=["-O2", "-std=c99", "-ffp-contract=off", "-fno-fast-math"],
             libraries=["m"],

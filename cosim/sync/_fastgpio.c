@@ -26,6 +26,8 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "_access_plan.h"
+
 #include "../analog/native/_dopri.c"
 
 #define FG_PINS 16
@@ -116,10 +118,7 @@ typedef struct {
     fg_port *ports[FG_PORTS_PER_PAGE];
 } fg_region;
 
-typedef struct {
-    int32_t base, index, source, imm;
-    uint32_t shift, width_mask, cycles_before, reserved;
-} fg_candidate;
+typedef access_candidate fg_candidate;
 
 typedef struct {
     uint32_t block_address, block_size, is_write, count;  /* count 0: slot empty */
@@ -456,15 +455,6 @@ int fg_set_plan(fg_cpu *c, uint32_t block_address, uint32_t block_size, uint32_t
     return 0;
 }
 
-static int reg(fg_cpu *c, int32_t id, uint32_t *value)
-{
-    uint64_t wide = 0;
-    if (c->reg_read(c->uc, id, &wide) != 0)
-        return -1;
-    *value = (uint32_t)wide;
-    return 0;
-}
-
 /* The exact cycle of the access being served, or -1 when only stop-and-replay can time
  * it: MmioAccesses._cycle_of_access for an access that need not stop right after. */
 int64_t fg_cycle_of_access(fg_cpu *c, uint32_t address, uint32_t is_write, uint32_t value)
@@ -483,31 +473,8 @@ int64_t fg_cycle_of_access(fg_cpu *c, uint32_t address, uint32_t is_write, uint3
     if (!plan->usable)
         return -1;
     uint64_t start = *c->clock_cycles - plan->block_cycles;
-    int64_t found = -1;
-    uint32_t matches = 0;
-    for (uint32_t k = 0; k + 1 < plan->count; k++) {
-        const fg_candidate *cand = &plan->candidates[k];
-        uint32_t base, index = 0, source = 0;
-        if (reg(c, cand->base, &base) != 0)
-            return -1;
-        if (cand->index >= 0 && reg(c, cand->index, &index) != 0)
-            return -1;
-        uint32_t effective = base + (uint32_t)cand->imm +
-                             (cand->index >= 0 ? index << cand->shift : 0);
-        if (effective != address)
-            continue;
-        if (is_write && cand->source >= 0) {
-            if (reg(c, cand->source, &source) != 0)
-                return -1;
-            if ((source & cand->width_mask) != (value & cand->width_mask))
-                continue;
-        }
-        matches++;
-        found = (int64_t)(start + cand->cycles_before);
-    }
-    if (matches == 1)
-        return found;
-    return plan->it_block ? (int64_t)start : -1;
+    return access_cycle(plan->candidates, plan->count - 1, (int)plan->it_block, start, address,
+                        is_write, value, c->reg_read, c->uc);
 }
 
 /* ---- the port ----------------------------------------------------------------------- */

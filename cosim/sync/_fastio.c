@@ -19,6 +19,8 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "_access_plan.h"
+
 #define FIO_MAX_STATES 16
 #define FIO_MAX_INPUTS 8
 #define FIO_MAX_OUTPUTS 16
@@ -57,10 +59,7 @@ typedef int (*fill_fn)(uint64_t delta_cycles, double *out);
 /* Stores the plan of a block and direction with fio_set_plan; 0 on success. */
 typedef int (*plan_fn)(uint32_t block_address, uint32_t block_size, uint32_t is_write);
 
-typedef struct {
-    int32_t base, index, source, imm;   /* Unicorn register ids, -1 for none */
-    uint32_t shift, width_mask, cycles_before, reserved;
-} fio_candidate;
+typedef access_candidate fio_candidate;
 
 typedef struct {
     uint32_t block_address, block_size, is_write, count;  /* count 0: slot empty */
@@ -309,15 +308,6 @@ int fio_set_plan(fio_state *s, uint32_t block_address, uint32_t block_size, uint
     return 0;
 }
 
-static int reg(fio_state *s, int32_t id, uint32_t *value)
-{
-    uint64_t wide = 0;
-    if (s->reg_read(s->uc, id, &wide) != 0)
-        return -1;
-    *value = (uint32_t)wide;
-    return 0;
-}
-
 /* The exact cycle of the access, or -1 when only Python (stop-and-replay) can time it. */
 static int64_t cycle_of_access(fio_state *s, uint32_t address, uint32_t is_write,
                                uint32_t value)
@@ -336,31 +326,8 @@ static int64_t cycle_of_access(fio_state *s, uint32_t address, uint32_t is_write
     if (!plan->usable)
         return -1;
     uint64_t start = *s->clock_cycles - plan->block_cycles;
-    int64_t found = -1;
-    uint32_t matches = 0;
-    for (uint32_t k = 0; k + 1 < plan->count; k++) {
-        const fio_candidate *c = &plan->candidates[k];
-        uint32_t base, index = 0, source = 0;
-        if (reg(s, c->base, &base) != 0)
-            return -1;
-        if (c->index >= 0 && reg(s, c->index, &index) != 0)
-            return -1;
-        uint32_t effective = base + (uint32_t)c->imm + (c->index >= 0 ? index << c->shift : 0);
-        if (effective != address)
-            continue;
-        if (is_write && c->source >= 0) {
-            if (reg(s, c->source, &source) != 0)
-                return -1;
-            if ((source & c->width_mask) != (value & c->width_mask))
-                continue;
-        }
-        matches++;
-        found = (int64_t)(start + c->cycles_before);
-    }
-    if (matches == 1)
-        return found;
-    /* Unicorn cannot stop inside an IT block: there an ambiguous access takes its start. */
-    return plan->it_block ? (int64_t)start : -1;
+    return access_cycle(plan->candidates, plan->count - 1, (int)plan->it_block, start, address,
+                        is_write, value, s->reg_read, s->uc);
 }
 
 /* --- the devices ------------------------------------------------------------------- */

@@ -15,6 +15,8 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "_access_plan.h"
+
 #define TW_MAX_CANDIDATES 8
 #define TW_PLAN_SLOTS 64            /* power of two */
 #define TW_MAX_REGISTERS 8
@@ -29,10 +31,7 @@ typedef int (*plan_fn)(uint32_t block_address, uint32_t block_size);
 /* Applies the write of value to the page's word at offset at cycle. */
 typedef void (*apply_fn)(uint64_t offset, uint64_t value, uint64_t cycle);
 
-typedef struct {
-    int32_t base, index, source, imm;   /* Unicorn register ids, -1 for none */
-    uint32_t shift, width_mask, cycles_before, reserved;
-} tw_candidate;
+typedef access_candidate tw_candidate;
 
 typedef struct {
     uint32_t block_address, block_size, count, usable;  /* count 0: empty; else n + 1 */
@@ -106,15 +105,6 @@ void tw_forget_plans(tw_region *r)
         r->plans[k].count = 0;
 }
 
-static int reg(tw_region *r, int32_t id, uint32_t *value)
-{
-    uint64_t wide = 0;
-    if (r->reg_read(r->uc, id, &wide) != 0)
-        return -1;
-    *value = (uint32_t)wide;
-    return 0;
-}
-
 /* The exact cycle of the store, or -1 when only Python (stop-and-replay) can time it:
  * MmioAccesses._cycle_of_access with AccessLocator.locate's rules. */
 static int64_t cycle_of_store(tw_region *r, uint32_t address, uint32_t value)
@@ -133,31 +123,8 @@ static int64_t cycle_of_store(tw_region *r, uint32_t address, uint32_t value)
     if (!plan->usable)
         return -1;
     uint64_t start = *r->clock_cycles - plan->block_cycles;
-    int64_t found = -1;
-    uint32_t matches = 0;
-    for (uint32_t k = 0; k + 1 < plan->count; k++) {
-        const tw_candidate *c = &plan->candidates[k];
-        uint32_t base, index = 0, source = 0;
-        if (reg(r, c->base, &base) != 0)
-            return -1;
-        if (c->index >= 0 && reg(r, c->index, &index) != 0)
-            return -1;
-        uint32_t effective = base + (uint32_t)c->imm + (c->index >= 0 ? index << c->shift : 0);
-        if (effective != address)
-            continue;
-        if (c->source >= 0) {
-            if (reg(r, c->source, &source) != 0)
-                return -1;
-            if ((source & c->width_mask) != (value & c->width_mask))
-                continue;
-        }
-        matches++;
-        found = (int64_t)(start + c->cycles_before);
-    }
-    if (matches == 1)
-        return found;
-    /* Unicorn cannot stop inside an IT block: there an ambiguous access takes its start. */
-    return plan->it_block ? (int64_t)start : -1;
+    return access_cycle(plan->candidates, plan->count - 1, (int)plan->it_block, start, address,
+                        1, value, r->reg_read, r->uc);
 }
 
 uint64_t tw_mmio_read(void *uc, uint64_t offset, unsigned size, void *user)
