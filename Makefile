@@ -33,8 +33,8 @@ setup: toolchain $(STAMP) $(UNICORN_STAMP)
 toolchain:
 	./scripts/install-toolchain.sh
 
-# Every native helper's C source: a changed one is rebuilt by the editable install.
-$(STAMP): pyproject.toml setup.py $(shell find cosim -name '*.c')
+# Every native helper's C source and header: a changed one is rebuilt by the editable install.
+$(STAMP): pyproject.toml setup.py $(shell find cosim -name '*.c' -o -name '*.h')
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q -e '.[dev]'
