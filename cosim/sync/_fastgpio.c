@@ -33,8 +33,6 @@
 #define FG_PINS 16
 #define FG_STATES 4
 #define FG_OUTPUTS 6
-#define FG_MAX_CANDIDATES 8
-#define FG_PLAN_SLOTS 512          /* power of two */
 #define FG_PORTS_PER_PAGE 4        /* 0x400-byte ports on a 4 KiB page */
 #define FG_NEGLIGIBLE_ULPS 8.0
 #define FG_MAX_EVENTS_PER_SYNC 1000000
@@ -56,7 +54,6 @@ typedef int (*fg_reg_read_fn)(void *uc, int regid, void *value);
 typedef void (*fg_py_write_fn)(void *uc, uint64_t offset, unsigned size, uint64_t value,
                                void *user);
 typedef uint64_t (*fg_py_read_fn)(void *uc, uint64_t offset, unsigned size, void *user);
-typedef int (*fg_plan_fn)(uint32_t block_address, uint32_t block_size, uint32_t is_write);
 
 /* Mirrored by StepperState in native_stepper.py. */
 typedef struct {
@@ -88,13 +85,13 @@ typedef struct {
     fg_reg_read_fn reg_read;
     uint64_t *clock_cycles;
     uint32_t *block_address, *block_size;
-    fg_plan_fn plan;
+    access_plan_fn plan;
     uint32_t replay_pending, reserved;
     /* The flag MmioAccesses sets while a stopped access waits to be replayed: this
        record's replay_pending, or that of another native path sharing the CPU. */
     uint32_t *replay_flag;
     uint64_t native_accesses, python_accesses;
-    void *plans;                       /* owned by C */
+    access_plan *plans;                /* owned by C */
 } fg_cpu;
 
 /* One port; mirrored by GpioNative in fastgpio.py. */
@@ -118,13 +115,6 @@ typedef struct {
     fg_port *ports[FG_PORTS_PER_PAGE];
 } fg_region;
 
-typedef access_candidate fg_candidate;
-
-typedef struct {
-    uint32_t block_address, block_size, is_write, count;  /* count 0: slot empty */
-    uint32_t block_cycles, it_block, usable, reserved;
-    fg_candidate candidates[FG_MAX_CANDIDATES];
-} fg_plan;
 
 uint64_t fg_sizeof_plant(void) { return sizeof(fg_plant); }
 uint64_t fg_sizeof_cpu(void) { return sizeof(fg_cpu); }
@@ -395,34 +385,9 @@ int fg_set_input(fg_plant *p, uint32_t index, double value, uint64_t cycles)
 
 /* ---- timing a store (as cosim/iss/access_locator.py; the same plans as _fastio.c) ---- */
 
-static uint32_t plan_hash(uint32_t address, uint32_t size, uint32_t is_write)
-{
-    uint64_t key = ((uint64_t)address << 17) ^ ((uint64_t)size << 1) ^ is_write;
-    return (uint32_t)((key * 0x9E3779B97F4A7C15ull) >> 40) & (FG_PLAN_SLOTS - 1);
-}
-
-static fg_plan *find_plan(fg_cpu *c, uint32_t address, uint32_t size, uint32_t is_write,
-                          int create)
-{
-    fg_plan *plans = c->plans;
-    uint32_t hash = plan_hash(address, size, is_write);
-    for (uint32_t probe = 0; probe < FG_PLAN_SLOTS; probe++) {
-        fg_plan *plan = &plans[(hash + probe) & (FG_PLAN_SLOTS - 1)];
-        if (plan->count == 0)
-            return create ? plan : NULL;
-        if (plan->block_address == address && plan->block_size == size &&
-            plan->is_write == is_write)
-            return plan;
-    }
-    if (!create)
-        return NULL;
-    memset(plans, 0, FG_PLAN_SLOTS * sizeof(fg_plan));
-    return &plans[hash];
-}
-
 int fg_cpu_init(fg_cpu *c)
 {
-    c->plans = calloc(FG_PLAN_SLOTS, sizeof(fg_plan));
+    c->plans = calloc(ACCESS_PLAN_SLOTS, sizeof(access_plan));
     return c->plans ? 0 : -1;
 }
 
@@ -435,23 +400,15 @@ void fg_cpu_free(fg_cpu *c)
 void fg_forget_plans(fg_cpu *c)
 {
     if (c->plans)
-        memset(c->plans, 0, FG_PLAN_SLOTS * sizeof(fg_plan));
+        access_forget_plans(c->plans);
 }
 
 int fg_set_plan(fg_cpu *c, uint32_t block_address, uint32_t block_size, uint32_t is_write,
                 uint32_t block_cycles, uint32_t it_block, uint32_t usable, uint32_t count,
-                const fg_candidate *candidates)
+                const access_candidate *candidates)
 {
-    fg_plan *plan = find_plan(c, block_address, block_size, is_write, 1);
-    plan->block_address = block_address;
-    plan->block_size = block_size;
-    plan->is_write = is_write;
-    plan->block_cycles = block_cycles;
-    plan->it_block = it_block;
-    plan->usable = usable && count <= FG_MAX_CANDIDATES;
-    uint32_t kept = count <= FG_MAX_CANDIDATES ? count : 0;
-    memcpy(plan->candidates, candidates, kept * sizeof(fg_candidate));
-    plan->count = kept + 1;
+    access_set_plan(c->plans, block_address, block_size, is_write, block_cycles, it_block,
+                    usable, count, candidates);
     return 0;
 }
 
@@ -459,22 +416,9 @@ int fg_set_plan(fg_cpu *c, uint32_t block_address, uint32_t block_size, uint32_t
  * it: MmioAccesses._cycle_of_access for an access that need not stop right after. */
 int64_t fg_cycle_of_access(fg_cpu *c, uint32_t address, uint32_t is_write, uint32_t value)
 {
-    uint32_t block_size = *c->block_size, block_address = *c->block_address;
-    if (block_size == 0)
-        return -1;
-    fg_plan *plan = find_plan(c, block_address, block_size, is_write, 0);
-    if (plan == NULL) {
-        if (c->plan(block_address, block_size, is_write) != 0)
-            return -1;
-        plan = find_plan(c, block_address, block_size, is_write, 0);
-        if (plan == NULL)
-            return -1;
-    }
-    if (!plan->usable)
-        return -1;
-    uint64_t start = *c->clock_cycles - plan->block_cycles;
-    return access_cycle(plan->candidates, plan->count - 1, (int)plan->it_block, start, address,
-                        is_write, value, c->reg_read, c->uc);
+    return access_cycle_in_block(c->plans, c->plan, *c->block_address, *c->block_size,
+                                 *c->clock_cycles, address, is_write, value, c->reg_read,
+                                 c->uc);
 }
 
 /* ---- the port ----------------------------------------------------------------------- */

@@ -24,8 +24,6 @@
 #define FIO_MAX_STATES 16
 #define FIO_MAX_INPUTS 8
 #define FIO_MAX_OUTPUTS 16
-#define FIO_MAX_CANDIDATES 8
-#define FIO_PLAN_SLOTS 1024       /* power of two */
 #define FIO_M_SLOTS 256           /* power of two */
 #define FIO_WORDS_PER_PAGE 1024
 #define FIO_MAX_DEVICES 8
@@ -56,16 +54,6 @@ typedef void (*py_write_fn)(void *uc, uint64_t offset, unsigned size, uint64_t v
                             void *user);
 /* Fills M for an interval of delta cycles into out (n rows of n + m); 0 on success. */
 typedef int (*fill_fn)(uint64_t delta_cycles, double *out);
-/* Stores the plan of a block and direction with fio_set_plan; 0 on success. */
-typedef int (*plan_fn)(uint32_t block_address, uint32_t block_size, uint32_t is_write);
-
-typedef access_candidate fio_candidate;
-
-typedef struct {
-    uint32_t block_address, block_size, is_write, count;  /* count 0: slot empty */
-    uint32_t block_cycles, it_block, usable, reserved;    /* usable 0: Python decides */
-    fio_candidate candidates[FIO_MAX_CANDIDATES];
-} fio_plan;
 
 typedef struct {
     uint64_t delta;                     /* 0: slot empty */
@@ -85,7 +73,7 @@ typedef struct {
     reg_read_fn reg_read;
     uint64_t *clock_cycles, *deadline_cycles;
     uint32_t *block_address, *block_size;
-    plan_fn plan;
+    access_plan_fn plan;  /* fio_set_plan stores Python's answer */
     uint32_t replay_pending, pending;   /* pending: a start for Python to schedule */
     uint64_t native_accesses, python_accesses;
     /* A conversion that ends here, in C, with no interrupt: the scheduler's event order
@@ -96,7 +84,7 @@ typedef struct {
     /* owned by C */
     fio_m_slot *m_slots;
     double *m_storage;
-    fio_plan *plans;
+    access_plan *plans;
 } fio_state;
 
 typedef struct {
@@ -151,7 +139,7 @@ int fio_init(fio_state *s)
     uint64_t width = (uint64_t)s->n * (s->n + s->m);
     s->m_slots = calloc(FIO_M_SLOTS, sizeof(fio_m_slot));
     s->m_storage = calloc(FIO_M_SLOTS * (width ? width : 1), sizeof(double));
-    s->plans = calloc(FIO_PLAN_SLOTS, sizeof(fio_plan));
+    s->plans = calloc(ACCESS_PLAN_SLOTS, sizeof(access_plan));
     if (!s->m_slots || !s->m_storage || !s->plans)
         return -1;
     for (uint64_t i = 0; i < FIO_M_SLOTS; i++)
@@ -193,14 +181,14 @@ void fio_dac_free(fio_dac *dac)
 /* Forget every cached plan (the code changed). */
 void fio_forget_plans(fio_state *s)
 {
-    memset(s->plans, 0, FIO_PLAN_SLOTS * sizeof(fio_plan));
+    access_forget_plans(s->plans);
 }
 
 /* How many blocks have a plan (tests). */
 uint32_t fio_plan_count(const fio_state *s)
 {
     uint32_t count = 0;
-    for (uint32_t k = 0; k < FIO_PLAN_SLOTS; k++)
+    for (uint32_t k = 0; k < ACCESS_PLAN_SLOTS; k++)
         count += s->plans[k].count != 0;
     return count;
 }
@@ -265,46 +253,13 @@ double fio_plant_output(const fio_state *s, uint32_t k)
 
 /* --- where an access came from ---------------------------------------------------- */
 
-static uint32_t plan_hash(uint32_t address, uint32_t size, uint32_t is_write)
-{
-    uint64_t key = ((uint64_t)address << 17) ^ ((uint64_t)size << 1) ^ is_write;
-    return (uint32_t)((key * 0x9E3779B97F4A7C15ull) >> 40) & (FIO_PLAN_SLOTS - 1);
-}
-
-static fio_plan *find_plan(fio_state *s, uint32_t address, uint32_t size, uint32_t is_write,
-                           int create)
-{
-    uint32_t hash = plan_hash(address, size, is_write);
-    for (uint32_t probe = 0; probe < FIO_PLAN_SLOTS; probe++) {
-        fio_plan *plan = &s->plans[(hash + probe) & (FIO_PLAN_SLOTS - 1)];
-        if (plan->count == 0)
-            return create ? plan : NULL;
-        if (plan->block_address == address && plan->block_size == size &&
-            plan->is_write == is_write)
-            return plan;
-    }
-    if (!create)
-        return NULL;
-    fio_forget_plans(s);  /* full: start again; plans are pure functions of the code */
-    return &s->plans[hash];
-}
-
-/* Store a block's plan: ``count`` candidates (at most FIO_MAX_CANDIDATES; more, or
- * usable 0, leaves the block to Python). */
+/* Store a block's plan (access_set_plan). */
 int fio_set_plan(fio_state *s, uint32_t block_address, uint32_t block_size, uint32_t is_write,
                  uint32_t block_cycles, uint32_t it_block, uint32_t usable, uint32_t count,
-                 const fio_candidate *candidates)
+                 const access_candidate *candidates)
 {
-    fio_plan *plan = find_plan(s, block_address, block_size, is_write, 1);
-    plan->block_address = block_address;
-    plan->block_size = block_size;
-    plan->is_write = is_write;
-    plan->block_cycles = block_cycles;
-    plan->it_block = it_block;
-    plan->usable = usable && count <= FIO_MAX_CANDIDATES;
-    uint32_t kept = count <= FIO_MAX_CANDIDATES ? count : 0;
-    memcpy(plan->candidates, candidates, kept * sizeof(fio_candidate));
-    plan->count = kept + 1;  /* stored as count + 1, so 0 means empty */
+    access_set_plan(s->plans, block_address, block_size, is_write, block_cycles, it_block,
+                    usable, count, candidates);
     return 0;
 }
 
@@ -312,22 +267,9 @@ int fio_set_plan(fio_state *s, uint32_t block_address, uint32_t block_size, uint
 static int64_t cycle_of_access(fio_state *s, uint32_t address, uint32_t is_write,
                                uint32_t value)
 {
-    uint32_t block_size = *s->block_size, block_address = *s->block_address;
-    if (block_size == 0)
-        return -1;
-    fio_plan *plan = find_plan(s, block_address, block_size, is_write, 0);
-    if (plan == NULL) {
-        if (s->plan(block_address, block_size, is_write) != 0)
-            return -1;
-        plan = find_plan(s, block_address, block_size, is_write, 0);
-        if (plan == NULL)
-            return -1;
-    }
-    if (!plan->usable)
-        return -1;
-    uint64_t start = *s->clock_cycles - plan->block_cycles;
-    return access_cycle(plan->candidates, plan->count - 1, (int)plan->it_block, start, address,
-                        is_write, value, s->reg_read, s->uc);
+    return access_cycle_in_block(s->plans, s->plan, *s->block_address, *s->block_size,
+                                 *s->clock_cycles, address, is_write, value, s->reg_read,
+                                 s->uc);
 }
 
 /* --- the devices ------------------------------------------------------------------- */
