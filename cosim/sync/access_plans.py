@@ -56,3 +56,18 @@ def block_plan(cpu: Any, block_address: int, block_size: int, is_write: bool) ->
     return BlockPlan(block.cycles, 1 if int(block.flags) & _IT_BLOCK else 0,
                      int(len(operands) <= MAX_CANDIDATES), min(len(operands), MAX_CANDIDATES),
                      candidates)
+
+
+def store_plan(set_plan: Any, table_address: int, cpu: Any, block_address: int,
+               block_size: int, is_write: int) -> int:
+    """Answer a C path's request for a block's plan (its ``plan`` callback) by storing
+    :func:`block_plan` with ``set_plan`` (``fio_set_plan``, ``fg_set_plan``) into the
+    table owned by the record at ``table_address``; 0, or -1 when it cannot, and the
+    access then goes to Python, which reports what went wrong."""
+    try:
+        plan = block_plan(cpu, block_address, block_size, bool(is_write))
+        set_plan(table_address, block_address, block_size, is_write, plan.block_cycles,
+                 plan.it_block, plan.usable, plan.count, plan.candidates)
+        return 0
+    except BaseException:
+        return -1

@@ -27,7 +27,7 @@ from cosim.iss.peripherals.ports import UNCONNECTED
 from cosim.iss.raw_callbacks import NativeMmio
 from cosim.iss.timing.clock import ClockState
 from cosim.iss.unicorn_calls import address_of, engine_handle
-from cosim.sync.access_plans import block_plan
+from cosim.sync.access_plans import store_plan
 from cosim.sync.fastregs import FastRegisters, fastregs_enabled, fastregs_library
 from cosim.sync.native_stepper import NativeStepperRunner, fastgpio_library, fastgpio_mode
 from cosim.sync.ports import PlantInputPort
@@ -186,14 +186,8 @@ class FastGpio:
 
     def _plan(self, block_address: int, block_size: int, is_write: int) -> int:
         # Called from C for a block it has no plan of: its candidate stores.
-        try:
-            plan = block_plan(self._cpu, block_address, block_size, bool(is_write))
-            self._lib.fg_set_plan(
-                ctypes.addressof(self.state), block_address, block_size, is_write,
-                plan.block_cycles, plan.it_block, plan.usable, plan.count, plan.candidates)
-            return 0
-        except BaseException:  # the access then goes to Python, which reports it
-            return -1
+        return store_plan(self._lib.fg_set_plan, ctypes.addressof(self.state), self._cpu,
+                          block_address, block_size, is_write)
 
     def counts(self) -> tuple[int, int]:
         """(stores served natively, accesses passed to Python) on the served pages."""

@@ -31,7 +31,7 @@ from cosim.iss.raw_callbacks import NativeMmio
 from cosim.iss.system.registers import Access
 from cosim.iss.timing.clock import ClockState
 from cosim.iss.unicorn_calls import address_of, engine_handle
-from cosim.sync.access_plans import block_plan
+from cosim.sync.access_plans import store_plan
 from cosim.sync.native_plant import _PLAN, NativeLinearRunner, fastio_mode
 from cosim.sync.ports import PlantInputPort, PlantOutputPort
 
@@ -235,14 +235,8 @@ class FastIo:
 
     def _plan(self, block_address: int, block_size: int, is_write: int) -> int:
         # Called from C for a block it has no plan of: its candidates for that direction.
-        try:
-            plan = block_plan(self._cpu, block_address, block_size, bool(is_write))
-            self._lib.fio_set_plan(
-                ctypes.addressof(self.state), block_address, block_size, is_write,
-                plan.block_cycles, plan.it_block, plan.usable, plan.count, plan.candidates)
-            return 0
-        except BaseException:  # the access then goes to Python, which reports it
-            return -1
+        return store_plan(self._lib.fio_set_plan, ctypes.addressof(self.state), self._cpu,
+                          block_address, block_size, is_write)
 
     def plan_count(self) -> int:
         """How many blocks have an access plan in C (each direction counts once)."""
