@@ -3,15 +3,18 @@ each, and the disk drive's seek times against the plant's time-optimal bound.
 
     .venv/bin/python bench/demonstrators.py [--repeat N] [--skip-seeks]
 
-Each testbench runs through the same code as `cosim run` (build excluded from the wall
-time: the firmware is built before timing starts). The real-time factor is simulated
-seconds per wall second; the best of ``--repeat`` runs is reported.
+Each testbench runs through the same code as `cosim run`. ``wall`` is the run itself,
+from the first instruction to the last, and RTF is simulated seconds per wall second of
+it; ``whole`` and its RTF add the simulation's set-up (board, ELF, plant, wiring; the
+firmware is built before timing starts) and the metrics, as in every run of a sweep.
+The best of ``--repeat`` runs is reported for each.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -49,29 +52,36 @@ SEEK_DISTANCES_TRACKS = (1, 10, 100, 1000)
 LONG_SEEK_BOUND_RATIO_TARGET = 1.3
 
 
-def best_run(path: Path, overrides: list[tuple[str, object]], repeat: int) -> RunRecord:
-    """The run with the least wall time of ``repeat`` identical runs."""
+def best_run(path: Path, overrides: list[tuple[str, object]],
+             repeat: int) -> tuple[RunRecord, float]:
+    """Of ``repeat`` identical runs, the one with the least wall time, and the least
+    wall time of a whole run_variant call (set-up, run and metrics), seconds."""
     bench = load_testbench(path, overrides)
     build_firmware(bench, resolve_board(bench))
-    runs = [run_variant(bench) for _ in range(repeat)]
-    return min(runs, key=lambda run: run.wall_s)
+    runs, whole_s = [], []
+    for _ in range(repeat):
+        started = time.perf_counter()
+        runs.append(run_variant(bench))
+        whole_s.append(time.perf_counter() - started)
+    return min(runs, key=lambda run: run.wall_s), min(whole_s)
 
 
 def time_the_demonstrators(repeat: int) -> None:
     """Print one row per demonstrator."""
     print(f"{'demonstrator':<26} {'simulated':>10} {'wall':>9} {'RTF':>9} {'target':>7}  "
-          "instructions  seed")
+          f"{'whole':>8} {'RTF':>9}  instructions  seed")
     for demo in DEMONSTRATORS:
         path = TESTBENCHES / demo.testbench
         if not path.exists():
             print(f"{demo.label:<26} (testbench {demo.testbench} not found)")
             continue
-        run = best_run(path, [], repeat)
+        run, whole_s = best_run(path, [], repeat)
         rtf = run.simulation.time_s / run.wall_s
         target = "-" if demo.target_rtf is None else \
             f"{demo.target_rtf:g}x {'met' if rtf >= demo.target_rtf else 'NOT met'}"
         print(f"{demo.label:<26} {run.simulation.time_s * 1e3:8.1f}ms {run.wall_s:8.3f}s "
-              f"{rtf:8.3f}x {target:>7}  {run.simulation.cpu.instructions:>12}  "
+              f"{rtf:8.3f}x {target:>7}  {whole_s:7.3f}s "
+              f"{run.simulation.time_s / whole_s:8.3f}x  {run.simulation.cpu.instructions:>12}  "
               f"{demo.seed_figure}")
 
 
@@ -85,7 +95,7 @@ def seek_table(repeat: int) -> None:
         for d in SEEK_DISTANCES_TRACKS]
     cases.append((20_000, TESTBENCHES / "disk_seek_long.toml", []))
     for distance, path, overrides in cases:
-        run = best_run(path, overrides, repeat)
+        run, _whole_s = best_run(path, overrides, repeat)
         plant = build_plant(load_testbench(path, overrides))
         bound_s = plant.time_optimal_seek_s(distance)  # type: ignore[union-attr]
         seek_s = run.metrics.get("seek_time_s")

@@ -38,12 +38,8 @@ import pytest
 from cosim.iss.board import load_board
 from cosim.iss.cpu import StopKind
 from cosim.sync.simulation import Simulation
-from cosim.testbench.assembly import (
-    FIRMWARE_DIR,
-    FirmwareBuildError,
-    build_simulation,
-    make_program,
-)
+from cosim.testbench.assembly import build_simulation
+from cosim.testbench.firmware_build import FIRMWARE_DIR, FirmwareBuildError, make_program
 from cosim.testbench.runner import trace_names
 from cosim.testbench.schema import load_testbench
 

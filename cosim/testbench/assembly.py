@@ -6,7 +6,6 @@ Every failure becomes a TestbenchError naming the file and the key that caused i
 from __future__ import annotations
 
 import importlib
-import subprocess
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
@@ -22,12 +21,9 @@ from cosim.iss.unicorn_calls import keep_char_array_types
 from cosim.sync.recording import RecordingError
 from cosim.sync.simulation import Simulation, WiringError
 from cosim.sync.uart_links import CaptureTx, ScriptedRx
+from cosim.testbench.firmware_build import FirmwareBuildError, make_program
 from cosim.testbench.schema import Stimulus, Testbench, TestbenchError
 from cosim.units import UnitError, convert
-
-ROOT = Path(__file__).resolve().parent.parent.parent
-FIRMWARE_DIR = ROOT / "firmware"
-FIRMWARE_BUILD = ROOT / "build" / "firmware"
 
 
 def _error(bench: Testbench, key: str, message: str) -> TestbenchError:
@@ -59,24 +55,6 @@ def resolve_board(bench: Testbench) -> Board:
         options.update(bench.peripherals.get(spec.name, {}))
         specs.append(replace(spec, options=options))
     return replace(board, peripherals=tuple(specs))
-
-
-class FirmwareBuildError(RuntimeError):
-    """firmware/Makefile has no such program for the board, or building it failed."""
-
-
-def make_program(program: str, board_name: str) -> Path:
-    """Make ``program`` (``demos/damper``) for a board if it is stale; the ELF path."""
-    elf = FIRMWARE_BUILD / board_name / f"{program}.elf"
-    make = ["make", "-s", "-C", str(FIRMWARE_DIR), f"BUILD={FIRMWARE_BUILD}"]
-    listed = subprocess.run([*make, "list"], capture_output=True, text=True, check=False)
-    if str(elf) not in listed.stdout.split():
-        raise FirmwareBuildError(f"firmware/Makefile builds no program {program!r} for "
-                                 f"board {board_name}")
-    made = subprocess.run([*make, str(elf)], capture_output=True, text=True, check=False)
-    if made.returncode != 0:
-        raise FirmwareBuildError(f"the build failed:\n{made.stderr.strip()}")
-    return elf
 
 
 def build_firmware(bench: Testbench, board: Board) -> Path:

@@ -16,7 +16,7 @@ from cosim.batch.results import decode
 from cosim.batch.spec import MonteCarlo, SweepError, parse_distribution, parse_param
 from cosim.batch.sweep import SweepConfig, make_jobs, prepare, run_sweep
 from cosim.batch.worker import configure
-from cosim.testbench import assembly
+from cosim.testbench import firmware_build
 
 ROOT = Path(__file__).resolve().parents[2]
 BENCH = ROOT / "testbenches" / "control_loop_rlc.toml"
@@ -84,7 +84,7 @@ def test_no_run_invokes_make(firmware: Firmware, tmp_path: Path,
     bench = configure(make_jobs(config, prepared, prepared.runs[:1])[0])
     assert bench.firmware is None and bench.elf == tmp_path / "firmware.elf"
     parent = os.getpid()
-    real_run = assembly.subprocess.run
+    real_run = firmware_build.subprocess.run
 
     def no_make_in_workers(*args: Any, **kwargs: Any) -> Any:
         if os.getpid() != parent:
@@ -92,7 +92,7 @@ def test_no_run_invokes_make(firmware: Firmware, tmp_path: Path,
         return real_run(*args, **kwargs)
 
     # Forked workers inherit the patch: a worker calling make would fail its run.
-    monkeypatch.setattr(assembly.subprocess, "run", no_make_in_workers)
+    monkeypatch.setattr(firmware_build.subprocess, "run", no_make_in_workers)
     summary = run_sweep(config, executor=ProcessPool(1), progress=False)
     assert summary.statuses["error"] == 0 and summary.planned == 6
 
