@@ -13,6 +13,7 @@ kept. Still ambiguous, the locator gives up and the CPU stops and replays the ac
 from __future__ import annotations
 
 import re
+import threading
 from dataclasses import dataclass
 from typing import Any
 
@@ -41,6 +42,7 @@ _STORE_WIDTH_MASKS = {"str": 0xFFFFFFFF, "strb": 0xFF, "strh": 0xFFFF}
 # changed code is decoded again.
 _DECODED_KEPT = 4096
 _decoded: dict[tuple[int, bytes], list[_MemoryOperand]] = {}
+_decoded_lock = threading.Lock()  # simulations run from several threads share the table
 
 _REGISTER_IDS = {name: UC_ARM_REG_R0 + i for i, name in enumerate(_NAMES[:13])}
 _REGISTER_IDS.update(sp=UC_ARM_REG_SP, lr=UC_ARM_REG_LR)
@@ -91,12 +93,13 @@ class AccessLocator:
         cached = self._operands.get(key)
         if cached is None:
             code = bytes(self._uc.mem_read(block.address, block.size_bytes))
-            cached = _decoded.get((block.address, code))
-            if cached is None:
-                cached = self._decode(block.address, code)
-                if len(_decoded) >= _DECODED_KEPT:
-                    _decoded.pop(next(iter(_decoded)))
-                _decoded[(block.address, code)] = cached
+            with _decoded_lock:
+                cached = _decoded.get((block.address, code))
+                if cached is None:
+                    cached = self._decode(block.address, code)
+                    if len(_decoded) >= _DECODED_KEPT:
+                        _decoded.pop(next(iter(_decoded)))
+                    _decoded[(block.address, code)] = cached
             self._operands[key] = cached
         return cached
 
