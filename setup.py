@@ -35,6 +35,7 @@ setup(
         Extension(
             "cosim.analog.native._zohscan",
             sources=["cosim/analog/native/_zohscan.c"],
+            depends=["cosim/analog/native/zoh_step.h"],
             # No fused multiply-add: the event values must round as their expressions do.
             extra_compile_args=["-O2", "-std=c99", "-ffp-contract=off", "-fno-fast-math"],
             optional=True,  # without a compiler the numpy ZOH step and scan take over
@@ -60,6 +61,15 @@ setup(
             depends=["cosim/sync/_access_plan.h"],
             extra_compile_args=["-O3", "-std=c99"],
             optional=True,  # without a compiler Python times every timed write
+        ),
+        Extension(
+            "cosim.sync._zohturn",
+            sources=["cosim/sync/_zohturn.c"],
+            depends=["cosim/analog/native/zoh_step.h"],
+            # The flags of _zohscan: the plant's step must round as the solver's does.
+            extra_compile_args=["-O2", "-std=c99", "-ffp-contract=off", "-fno-fast-math"],
+            libraries=["m"],
+            optional=True,  # without a compiler the servo mark's turn stays in Python
         ),
         Extension(
             "cosim.sync._fastregs",

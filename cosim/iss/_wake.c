@@ -37,8 +37,14 @@ typedef int (*fr_take_fn)(void *uc, const void *config, int32_t group,
                           uint32_t number, uint32_t read_pc, uint32_t return_address,
                           uint32_t handler, uint32_t stkalign, uint32_t *frame_out);
 typedef void (*complete_fn)(void *state);
+/* A native event source's event at cycle (the servo mark, cosim/sync/_zohturn.c): 0
+   fired (*next_cycle: its next event's cycle; *pend: an exception to pend, or -1), else
+   Python must fire it (nothing touched). */
+typedef int (*source_fire_fn)(void *state, uint64_t cycle, uint64_t *next_cycle,
+                              int32_t *pend);
 
 #define WAKE_MAX_TIMERS 4
+#define WAKE_MAX_PENDED (WAKE_MAX_TIMERS + 1)  /* the timers' and the source's */
 #define WAKE_NONE UINT64_MAX
 #define WFI_INSTRUCTION 0xBF30u
 #define TIMER_SR_UIF 0x1u
@@ -46,7 +52,7 @@ typedef void (*complete_fn)(void *state);
 #define LOG_ROOM 4  /* log items a step needs: an entry, its return, slack */
 
 enum { WAKE_ASLEEP = 1, WAKE_RAN = 2 };
-enum { NATIVE_NONE = -1, NATIVE_DUE = -2 };  /* else a timer's index */
+enum { NATIVE_NONE = -1, NATIVE_DUE = -2, NATIVE_SOURCE = -3 };  /* else a timer's index */
 
 /* Mirrored field for field by WakeTimerRecord in native_wake.py. */
 typedef struct {
@@ -65,6 +71,21 @@ typedef struct {
     uint64_t *log_cycles;      /* overflow cycles (BasicTimer.updates), log_cap of them */
     uint64_t log_len, log_cap;
 } wake_timer;
+
+/* Mirrored field for field by WakeSourceRecord in native_wake.py: a peripheral whose
+   periodic event (priority 0) native code fires (ServoDemodulator.hand_to_wake). */
+typedef struct {
+    uint32_t owned;            /* the wake serves its event; Python clears it to take it back */
+    int32_t irq;               /* the exception its event may pend, -1: none */
+    uint32_t enabled;          /* that exception is enabled in the NVIC */
+    int32_t group;             /* its group priority */
+    uint32_t handler;          /* its vector */
+    uint32_t reserved;
+    uint64_t next_cycle, next_sequence;
+    void *state;
+    source_fire_fn fire;
+    uint64_t fired;
+} wake_source;
 
 /* Mirrored field for field by WakeState in native_wake.py. */
 typedef struct {
@@ -98,12 +119,13 @@ typedef struct {
     wake_timer timers[WAKE_MAX_TIMERS];
     /* out */
     uint32_t outcome, run_status, run_pc, pended_count;
-    uint32_t pended[WAKE_MAX_TIMERS];  /* pended here, not taken: Python pends them */
+    uint32_t pended[WAKE_MAX_PENDED];  /* pended here, not taken: Python pends them */
     uint64_t run_target;       /* the deadline of the run returned (WAKE_RAN) */
     uint64_t sleep_cycles;     /* for the clock's sleep_cycles */
     uint64_t wakes;            /* interrupts taken here */
     uint32_t frame_out;
     uint32_t fold;             /* nothing observes exceptions: a step's log may be folded */
+    wake_source source;        /* owned 0: none */
 } wake_state;
 
 uint64_t wake_sizeof_state(void) { return sizeof(wake_state); }
@@ -137,6 +159,13 @@ static int earliest_native(const wake_state *w, uint64_t *cycle, uint64_t *seque
             found = (int)k;
         }
     }
+    const wake_source *s = &w->source;
+    if (s->owned &&
+        (found == NATIVE_NONE || before(s->next_cycle, 0, s->next_sequence, c, 0, q))) {
+        c = s->next_cycle;
+        q = s->next_sequence;
+        found = NATIVE_SOURCE;
+    }
     *cycle = c;
     *sequence = q;
     return found;
@@ -157,6 +186,32 @@ static int state_ok(const wake_state *w)
     return 1;
 }
 
+/* Pend exception `number` (a set: pending twice is pending). */
+static void pend(wake_state *w, uint32_t number)
+{
+    uint32_t k = 0;
+    while (k < w->pended_count && w->pended[k] != number)
+        k++;
+    if (k == w->pended_count && k < WAKE_MAX_PENDED)
+        w->pended[w->pended_count++] = number;
+}
+
+/* The source's event at its cycle: 1 fired, 0 when Python must fire it. */
+static int fire_source(wake_state *w)
+{
+    wake_source *s = &w->source;
+    uint64_t next = 0;
+    int32_t number = -1;
+    if (s->fire(s->state, s->next_cycle, &next, &number) != 0)
+        return 0;
+    s->next_cycle = next;
+    s->next_sequence = (*w->sequence_counter)++;
+    s->fired++;
+    if (number >= 0)
+        pend(w, (uint32_t)number);
+    return 1;
+}
+
 /* BasicTimer._on_overflow for an owned timer at its event's cycle. */
 static void fire_timer(wake_state *w, wake_timer *t)
 {
@@ -167,13 +222,8 @@ static void fire_timer(wake_state *w, wake_timer *t)
         *t->pending_clear = 0;
     }
     t->sr |= TIMER_SR_UIF;
-    if (t->irq >= 0) {
-        uint32_t k = 0;
-        while (k < w->pended_count && w->pended[k] != (uint32_t)t->irq)
-            k++;
-        if (k == w->pended_count)  /* (a set: pending twice is pending) */
-            w->pended[w->pended_count++] = (uint32_t)t->irq;
-    }
+    if (t->irq >= 0)
+        pend(w, (uint32_t)t->irq);
     t->anchor_cycle = cycle;
     t->overflowed = 1;
     t->next_cycle = cycle + t->period_cycles;
@@ -186,15 +236,23 @@ static int take(wake_state *w, uint32_t *handler)
 {
     if (w->pended_count != 1 || w->fr->active_count != 0)
         return 0;
-    const wake_timer *t = NULL;
+    uint32_t number = w->pended[0], enabled = 0, vector = 0;
+    int32_t group = 0;
     for (uint32_t k = 0; k < w->timer_count; k++)
-        if (w->timers[k].irq == (int32_t)w->pended[0])
-            t = &w->timers[k];
-    if (t == NULL || !t->enabled)
+        if (w->timers[k].irq == (int32_t)number) {
+            enabled = w->timers[k].enabled;
+            group = w->timers[k].group;
+            vector = w->timers[k].handler;
+        }
+    if (w->source.owned && w->source.irq == (int32_t)number) {
+        enabled = w->source.enabled;
+        group = w->source.group;
+        vector = w->source.handler;
+    }
+    if (!enabled)
         return 0;
-    uint32_t number = w->pended[0];
-    if (w->fr_take(w->uc, w->frame_config, t->group, THREAD_PRIORITY, w->priority_mask,
-                   w->prigroup, number, 0, w->sleep_pc, t->handler, w->stkalign,
+    if (w->fr_take(w->uc, w->frame_config, group, THREAD_PRIORITY, w->priority_mask,
+                   w->prigroup, number, 0, w->sleep_pc, vector, w->stkalign,
                    &w->frame_out) != 0)
         return 0;  /* masked (Python's wake test), or a stacking fault Python reports */
     fast_return *f = w->fr;
@@ -205,7 +263,7 @@ static int take(wake_state *w, uint32_t *handler)
     *w->cycles += f->entry_cycles;
     w->pended_count = 0;
     w->wakes++;
-    *handler = t->handler & ~1u;
+    *handler = vector & ~1u;
     return 1;
 }
 
@@ -230,19 +288,24 @@ static int sleep_until_taken(wake_state *w, uint32_t *handler)
                 break;
             if (next == NATIVE_DUE)
                 w->complete_due(w->due_state);
-            else if (w->timers[next].log_len == w->timers[next].log_cap)
+            else if (next == NATIVE_SOURCE) {
+                if (!fire_source(w))
+                    return 0;  /* Python fires it (and what follows) */
+            } else if (w->timers[next].log_len == w->timers[next].log_cap)
                 return 0;
             else
                 fire_timer(w, &w->timers[next]);
         }
         if (w->pended_count)
             return take(w, handler);
-        /* What wakes the core: a timer's overflow or a Python event (the native path's
-           event pends nothing, and a sleeping core sleeps past it). */
+        /* What wakes the core: a timer's overflow, the source's event or a Python event
+           (the native path's event pends nothing, and a sleeping core sleeps past it). */
         uint64_t target = WAKE_NONE;
         for (uint32_t k = 0; k < w->timer_count; k++)
             if (w->timers[k].next_cycle < target)
                 target = w->timers[k].next_cycle;
+        if (w->source.owned && w->source.next_cycle < target)
+            target = w->source.next_cycle;
         if (target == WAKE_NONE || w->head_cycle <= target ||
             (w->until_cycles != WAKE_NONE && target >= w->until_cycles))
             return 0;  /* Python sleeps to it */

@@ -29,6 +29,7 @@ from unicorn import arm_const as arm
 from unicorn.unicorn_py3.unicorn import uclib
 
 from cosim.iss.fast_return import fast_paths_enabled
+from cosim.iss.peripherals.servo_demod import ServoDemodulator
 from cosim.iss.peripherals.timer import BasicTimer
 from cosim.iss.unicorn_calls import address_of, bare_function, engine_handle, native_helper
 from cosim.switches import switch_on
@@ -58,6 +59,17 @@ class WakeTimerRecord(ctypes.Structure):
     )
 
 
+class WakeSourceRecord(ctypes.Structure):
+    """``wake_source`` of _wake.c: a peripheral's periodic event fired in C."""
+
+    _fields_ = (
+        ("owned", ctypes.c_uint32), ("irq", ctypes.c_int32), ("enabled", ctypes.c_uint32),
+        ("group", ctypes.c_int32), ("handler", ctypes.c_uint32), ("reserved", ctypes.c_uint32),
+        ("next_cycle", _U64), ("next_sequence", _U64),
+        ("state", ctypes.c_void_p), ("fire", ctypes.c_void_p), ("fired", _U64),
+    )
+
+
 class WakeState(ctypes.Structure):
     """``wake_state`` of _wake.c."""
 
@@ -80,9 +92,10 @@ class WakeState(ctypes.Structure):
         ("timers", WakeTimerRecord * MAX_TIMERS),
         ("outcome", ctypes.c_uint32), ("run_status", ctypes.c_uint32),
         ("run_pc", ctypes.c_uint32), ("pended_count", ctypes.c_uint32),
-        ("pended", ctypes.c_uint32 * MAX_TIMERS),
+        ("pended", ctypes.c_uint32 * (MAX_TIMERS + 1)),
         ("run_target", _U64), ("sleep_cycles", _U64), ("wakes", _U64),
         ("frame_out", ctypes.c_uint32), ("fold", ctypes.c_uint32),
+        ("source", WakeSourceRecord),
     )
 
 
@@ -137,6 +150,8 @@ class NativeWake:
         self._logs: list[Any] = []  # one per timer slot, made at its first hand-over
         self._timers: list[BasicTimer] | None = None  # found at the first sleep
         self._served: list[BasicTimer] = []
+        self._sources: list[ServoDemodulator] | None = None  # found at the first sleep
+        self._source_served: ServoDemodulator | None = None
         self._backoff = 0  # sleeps left to serve in Python (see BACKOFF_SLEEPS)
         self._kept = (clock_state, cpu.scheduler.sequence_counter, fast_return)
 
@@ -147,6 +162,18 @@ class NativeWake:
     def forget_devices(self) -> None:
         """A device was attached: look for the timers again at the next sleep."""
         self._timers = None
+        self._sources = None
+
+    def _source_candidates(self) -> list[ServoDemodulator]:
+        # A peripheral whose periodic event native code fires (one is served at a time).
+        if self._sources is None:
+            pend = self._cpu.scs.state.pend
+            self._sources = [
+                device for device in self._cpu.bus.devices
+                if isinstance(device, ServoDemodulator) and device.native_turn is not None
+                and (device.irq_line is None or device.irq_line.pend_exception == pend)
+            ][:1]
+        return self._sources
 
     def forget_code(self) -> None:
         """The code changed: a WFI the wake knew of may be gone."""
@@ -168,15 +195,17 @@ class NativeWake:
         if self._backoff:
             self._backoff -= 1
             return False
-        timers = self._candidates()
-        if not timers:
+        timers, sources = self._candidates(), self._source_candidates()
+        if not timers and not sources:
             return False
         cpu = self._cpu
         head = cpu.scheduler.head()
         if head is None:
             return False
         if not any(head[3] is timer.overflow_event and timer.wake_capable()
-                   for timer in timers):
+                   for timer in timers) and \
+                not any(head[3] is source.wake_event and source.wake_capable()
+                        for source in sources):
             return False
         if until_cycles is not None and head[0] >= until_cycles:
             return False
@@ -262,6 +291,15 @@ class NativeWake:
             served.append(timer)
         state.timer_count = len(served)
         self._served = served
+        state.source.owned = 0
+        for source in self._source_candidates():
+            if source.hand_to_wake(state.source):
+                number = state.source.irq
+                if number >= 0:
+                    state.source.enabled = int(exceptions.is_enabled(number))
+                    state.source.group = exceptions.group_priority(exceptions.priority(number))
+                    state.source.handler = engine.vector(number)
+                self._source_served = source
         head = cpu.scheduler.head()
         if head is None:
             state.head_cycle, state.head_priority, state.head_sequence = _NONE, 0, _NONE
@@ -282,6 +320,9 @@ class NativeWake:
         for timer in self._served:
             timer.take_back_from_wake()
         self._served = []
+        source, self._source_served = self._source_served, None
+        if source is not None:
+            source.take_back_from_wake()
 
 
 def native_wake_for(cpu: Any) -> NativeWake | None:

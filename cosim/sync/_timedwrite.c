@@ -30,6 +30,8 @@ typedef void (*py_write_fn)(void *uc, uint64_t offset, unsigned size, uint64_t v
 typedef int (*plan_fn)(uint32_t block_address, uint32_t block_size);
 /* Applies the write of value to the page's word at offset at cycle. */
 typedef void (*apply_fn)(uint64_t offset, uint64_t value, uint64_t cycle);
+/* The same in C (cosim/sync/_zohturn.c's DAC store): 0 applied, else apply_fn applies it. */
+typedef int (*native_apply_fn)(void *state, uint64_t offset, uint64_t value, uint64_t cycle);
 
 typedef access_candidate tw_candidate;
 
@@ -53,6 +55,9 @@ typedef struct {
     uint32_t replay_pending, registers;  /* replay_pending: told by MmioAccesses */
     uint32_t offsets[TW_MAX_REGISTERS];  /* the timed words served, offsets in the page */
     uint64_t native_accesses, python_accesses;
+    native_apply_fn native_apply[TW_MAX_REGISTERS];  /* per served word, or NULL */
+    void *native_state[TW_MAX_REGISTERS];
+    uint64_t native_applied;
     tw_plan plans[TW_PLAN_SLOTS];
 } tw_region;
 
@@ -145,6 +150,12 @@ void tw_mmio_write(void *uc, uint64_t offset, unsigned size, uint64_t value, voi
             if (cycle < 0)
                 break;
             r->native_accesses++;
+            native_apply_fn native = r->native_apply[k];
+            if (native != NULL && native(r->native_state[k], offset, value,
+                                         (uint64_t)cycle) == 0) {
+                r->native_applied++;
+                return;
+            }
             r->apply(offset, value, (uint64_t)cycle);
             return;
         }

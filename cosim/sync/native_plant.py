@@ -359,9 +359,15 @@ class NativeLinearRunner(PlantRunner):
 def make_runner(plant: Any, solver: Any, clock_hz: int, scheduler: CycleScheduler, *,
                 lookahead_cycles: int) -> PlantRunner:
     """A NativeLinearRunner when the plant qualifies, the native module is built and
-    ``COSIM_FASTIO`` allows it; else a PlantRunner."""
+    ``COSIM_FASTIO`` allows it; else a NativeZohRunner when that qualifies
+    (:mod:`cosim.sync.native_zoh`); else a PlantRunner."""
     library = fastio_library() if fastio_mode() != "off" else None
     if library is not None and native_plant_eligible(plant, solver):
         return NativeLinearRunner(plant, solver, clock_hz, scheduler,
                                   lookahead_cycles=lookahead_cycles, library=library)
+    from cosim.sync.native_zoh import make_zoh_runner  # (it imports this module)
+
+    zoh = make_zoh_runner(plant, solver, clock_hz, scheduler, lookahead_cycles=lookahead_cycles)
+    if zoh is not None:
+        return zoh
     return PlantRunner(plant, solver, clock_hz, scheduler, lookahead_cycles=lookahead_cycles)

@@ -23,6 +23,8 @@ from cosim.sync.fastgpio import fast_gpio_for
 from cosim.sync.fastio import fast_io_for
 from cosim.sync.native_plant import make_runner
 from cosim.sync.native_stepper import make_stepper_runner
+from cosim.sync.native_turn import native_turn_for
+from cosim.sync.native_zoh import NativeZohRunner
 from cosim.sync.plant_runner import PlantRunner
 from cosim.sync.ports import PlantInputPort, PlantOutputPort
 from cosim.sync.recording import Recorder, RecordingError
@@ -118,6 +120,9 @@ class Simulation:
         self.recorder = Recorder(self.trace, self.cpu, self.devices, self.runner, plant)
         for name in trace:
             self.recorder.add(name)
+        if isinstance(self.runner, NativeZohRunner):
+            self.trace.add_settler(self.runner.flush_native)  # its logged commits
+        self.native_turn = native_turn_for(self)  # the servo mark's turn in C
         self._sample_period_cycles = 0
         self._sampler: PeriodicSampler | None = None
         self._start_hooks: list[Callable[[], None]] = []

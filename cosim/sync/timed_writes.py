@@ -67,6 +67,9 @@ class TimedWriteRegion(ctypes.Structure):
         ("replay_pending", ctypes.c_uint32), ("registers", ctypes.c_uint32),
         ("offsets", ctypes.c_uint32 * MAX_REGISTERS),
         ("native_accesses", ctypes.c_uint64), ("python_accesses", ctypes.c_uint64),
+        ("native_apply", ctypes.c_void_p * MAX_REGISTERS),
+        ("native_state", ctypes.c_void_p * MAX_REGISTERS),
+        ("native_applied", ctypes.c_uint64),
         ("plans", _Plan * PLAN_SLOTS),
     )
 
@@ -203,6 +206,20 @@ class TimedWrites:
         if store is not None:
             self._directs[page][address - page] = self._cpu.mmio.timed_store_applier(
                 address, device, store)
+
+    def apply_natively(self, address: int, function: int, state: int) -> bool:
+        """Have the C function ``function(state, offset, value, cycle)`` apply the word
+        stores to the served register at ``address`` (0: applied; else the Python apply
+        does, as before); False when no served register is there."""
+        page = address & ~(PAGE_BYTES - 1)
+        region = self._regions.get(page)
+        if region is None:
+            return False
+        for k in range(region.registers):
+            if region.offsets[k] == address - page:
+                region.native_apply[k], region.native_state[k] = function, state
+                return True
+        return False
 
     def native_pages(self, page: int) -> NativeMmio | None:
         """The C callbacks and region record of ``page``, when it holds a served register."""

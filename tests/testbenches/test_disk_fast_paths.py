@@ -99,6 +99,8 @@ def test_dac_writes_timed_in_c_give_the_same_seek(
 def test_dac_stores_applied_directly_give_the_same_seek(
         monkeypatch: pytest.MonkeyPatch, firmware: Callable[[str, str], Path]) -> None:
     firmware("hdd-m4f", "demos/disk_servo")
+    # The DAC write applied in Python (the native turn, test_disk_turn.py, applies it in C).
+    monkeypatch.setenv("COSIM_NATIVE_TURN", "plant")
     applied: list[int] = []
     through_layers = MmioAccesses.apply_timed_write
 
@@ -123,6 +125,8 @@ def test_dac_stores_applied_directly_give_the_same_seek(
 def test_native_step_outputs_as_a_list_give_the_same_seek(
         monkeypatch: pytest.MonkeyPatch, firmware: Callable[[str, str], Path]) -> None:
     firmware("hdd-m4f", "demos/disk_servo")
+    # The plant advanced by the solver (the native runner, test_disk_turn.py, steps it).
+    monkeypatch.setenv("COSIM_NATIVE_TURN", "0")
     listed = _seek()
     assert listed.simulation.runner is not None
     quick = listed.simulation.runner.solver._quick  # type: ignore[attr-defined]
@@ -163,7 +167,7 @@ def test_every_native_path_off_gives_the_same_seek(
     firmware("hdd-m4f", "demos/disk_servo")
     native = _seek()
     for variable in ("COSIM_NATIVE_SERVO", "COSIM_NATIVE_TIMING", "COSIM_SHARED_ZOH",
-                     "COSIM_DIRECT_DAC", "COSIM_NATIVE_OUTPUT_LIST"):
+                     "COSIM_DIRECT_DAC", "COSIM_NATIVE_OUTPUT_LIST", "COSIM_NATIVE_TURN"):
         monkeypatch.setenv(variable, "0")
     _assert_same_run(native, _seek())
 

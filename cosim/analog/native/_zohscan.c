@@ -26,125 +26,36 @@
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 
-#define ZS_MAX_STATES 32
-#define ZS_MAX_INPUTS 8
-#define ZS_MAX_EVENTS 16
-#define ZS_MAX_OUTPUTS 64
+#include "zoh_step.h"
 
-/* One event's value at state x and input u: the largest of its rows. */
-static double event_value(const double *rows, long n_rows, long n, long m,
-                          const double *x, const double *u)
-{
-    double best = 0.0;
-    for (long r = 0; r < n_rows; r++) {
-        const double *row = rows + r * (n + m + 1);
-        double acc = 0.0;
-        int first = 1;
-        for (long j = 0; j < n + m; j++) {
-            double c = row[j];
-            if (c == 0.0)
-                continue;  /* the expression leaves zero terms out */
-            double v = j < n ? x[j] : u[j - n];
-            double product = c * v;
-            acc = first ? product : acc + product;
-            first = 0;
-        }
-        double offset = row[n + m];
-        if (offset != 0.0 || first)
-            acc = first ? offset : acc + offset;
-        if (r == 0 || acc > best)  /* Python's max keeps the first of equal values */
-            best = acc;
-    }
-    return best;
-}
-
-static int crossed(int direction, double before, double after)
-{
-    if (direction >= 0 && before < 0.0 && 0.0 <= after)
-        return 1;
-    return direction <= 0 && before > 0.0 && 0.0 >= after;
-}
-
-/* The step shared by advance and advance_list: -1 with an exception set, 0 quiet (out:
- * the end state, y: its p outputs), 1 a crossing. */
+/* The step shared by advance and advance_list (zoh_step.h): -1 with an exception set,
+ * 0 quiet (out: the end state, y: its p outputs), 1 a crossing. */
 static int step_core(Py_buffer stacked, Py_ssize_t samples, Py_buffer x0b, Py_buffer ub,
                      Py_buffer table, Py_buffer out, Py_buffer cd, double *y, long p)
 {
-    int result = -1;
     long n = (long)(x0b.len / (Py_ssize_t)sizeof(double));
     long m = (long)(ub.len / (Py_ssize_t)sizeof(double));
-    const double *x0 = x0b.buf, *u = ub.buf, *s = stacked.buf, *t = table.buf;
-    double *x_end = out.buf;
     long table_len = (long)(table.len / (Py_ssize_t)sizeof(double));
     if (n < 1 || n > ZS_MAX_STATES || m > ZS_MAX_INPUTS || samples < 1
         || stacked.len != (Py_ssize_t)(samples * n * (n + m) * sizeof(double))
         || out.len != x0b.len || table_len < 1
         || cd.len != (Py_ssize_t)(p * (n + m) * (long)sizeof(double))) {
         PyErr_SetString(PyExc_ValueError, "zohscan.advance: inconsistent sizes");
-        goto done;
+        return -1;
     }
-    long n_events = (long)t[0];
-    const double *rows[ZS_MAX_EVENTS];
-    long n_rows[ZS_MAX_EVENTS];
-    int directions[ZS_MAX_EVENTS];
-    double g[ZS_MAX_EVENTS];
-    long at = 1;
-    if (n_events < 0 || n_events > ZS_MAX_EVENTS) {
+    int status = zoh_step(stacked.buf, (long)samples, n, m, x0b.buf, ub.buf, table.buf,
+                          table_len, out.buf, cd.buf, p, y);
+    if (status == ZOH_STEP_TOO_MANY_EVENTS) {
         PyErr_SetString(PyExc_ValueError, "zohscan.advance: too many events");
-        goto done;
+        return -1;
     }
-    for (long e = 0; e < n_events; e++) {
-        if (at + 2 > table_len) {
-            PyErr_SetString(PyExc_ValueError, "zohscan.advance: short event table");
-            goto done;
-        }
-        directions[e] = (int)t[at];
-        n_rows[e] = (long)t[at + 1];
-        rows[e] = t + at + 2;
-        at += 2 + n_rows[e] * (n + m + 1);
-        if (n_rows[e] < 1 || at > table_len) {
-            PyErr_SetString(PyExc_ValueError, "zohscan.advance: short event table");
-            goto done;
-        }
-        g[e] = event_value(rows[e], n_rows[e], n, m, x0, u);
+    if (status < 0) {
+        PyErr_SetString(PyExc_ValueError, status == ZOH_STEP_BAD_TABLE
+                        ? "zohscan.advance: short event table"
+                        : "zohscan.advance: inconsistent sizes");
+        return -1;
     }
-    double z[ZS_MAX_STATES + ZS_MAX_INPUTS], x[ZS_MAX_STATES];
-    for (long j = 0; j < n; j++)
-        z[j] = x0[j];
-    for (long j = 0; j < m; j++)
-        z[n + j] = u[j];
-    long crossing = 0;
-    for (Py_ssize_t k = 0; k < samples && !crossing; k++) {
-        const double *block = s + k * n * (n + m);
-        for (long i = 0; i < n; i++) {
-            const double *row = block + i * (n + m);
-            double change = row[0] * z[0];
-            for (long j = 1; j < n + m; j++)
-                change += row[j] * z[j];
-            x[i] = x0[i] + change;
-        }
-        for (long e = 0; e < n_events; e++) {
-            double h = event_value(rows[e], n_rows[e], n, m, x, u);
-            if (crossed(directions[e], g[e], h))
-                crossing = 1;
-            g[e] = h;
-        }
-    }
-    if (!crossing) {
-        for (long i = 0; i < n; i++)
-            x_end[i] = z[i] = x[i];
-        const double *c = cd.buf;
-        for (long i = 0; i < p; i++) {
-            const double *row = c + i * (n + m);
-            double sum = row[0] * z[0];
-            for (long j = 1; j < n + m; j++)
-                sum += row[j] * z[j];
-            y[i] = sum;
-        }
-    }
-    result = (int)crossing;
-done:
-    return result;
+    return status;
 }
 
 static void release_step(Py_buffer *stacked, Py_buffer *x0b, Py_buffer *ub,
@@ -238,7 +149,7 @@ static PyObject *zs_values(PyObject *self, PyObject *args)
             PyErr_SetString(PyExc_ValueError, "zohscan.values: short event table");
             goto done;
         }
-        ((double *)out.buf)[e] = event_value(t + at + 2, rows, n, m, xb.buf, ub.buf);
+        ((double *)out.buf)[e] = zoh_event_value(t + at + 2, rows, n, m, xb.buf, ub.buf);
         at += 2 + rows * (n + m + 1);
     }
     result = Py_None;

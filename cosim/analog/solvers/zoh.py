@@ -235,6 +235,33 @@ class ZohSolver:
             rows = states.tolist()
         return None if scan(x0.tolist(), rows, u.tolist()) else x_end
 
+    @property
+    def native_step_available(self) -> bool:
+        """Whether quiet steps of plants with affine events go through the C step."""
+        return self._native is not None
+
+    def native_tables(self, plant: Plant) -> tuple[ZohDiscretisation, np.ndarray,
+                                                   np.ndarray] | None:
+        """(discretisation, event table, [C D]) of the plant's current form, the arrays
+        :meth:`advance_quiet`'s native step takes; None when that step does not serve the
+        form (no native step, no events, an event without its affine form). For a native
+        runner doing the same step itself (cosim.sync.native_zoh)."""
+        if self._native is None:
+            return None
+        disc = self.discretisation(plant)
+        specs = plant.events()
+        if not specs or self._affine_scan(plant, specs) is None or self._last_table is None:
+            return None
+        form = plant.linear()
+        assert form is not None  # (discretisation checked it)
+        return disc, self._last_table, self._outputs_of(plant, form)
+
+    def native_step_for(self, disc: ZohDiscretisation, h_s: float) -> tuple[int, np.ndarray]:
+        """(samples, stacked matrices) of the native step over ``h_s`` (s) in the form of
+        ``disc``: the ones :meth:`advance_quiet` uses for that interval."""
+        step = self._steps.get(h_s) if self._steps_of is disc else None
+        return step if step is not None else self._native_step(disc, h_s)
+
     def _native_step(self, disc: ZohDiscretisation, h_s: float) -> tuple[int, np.ndarray]:
         """(samples, stacked matrices) of an interval of ``h_s`` (s), kept with ``disc``."""
         if self._steps_of is not disc:  # another mode: its own lengths

@@ -128,6 +128,11 @@ class ServoDemodulator(RegisterDevice):
         self.record = record
         self.samples: list[ServoSample] = []
         self._next: ScheduledEvent | None = None
+        # The native mark (cosim.sync.native_turn), for the native wake to fire in C: an
+        # object with fire_address, state_address, hand_over() and take_back(); None: none.
+        self.native_turn: Any = None
+        self._wake: Any = None  # the wake's source record while it fires the marks
+        self._withdrawn_head = False
         self.registers = ServoRegisters(window=base & (PAGE_BYTES - 1))
         self._words = self.registers.words
         self._init_state()
@@ -189,8 +194,64 @@ class ServoDemodulator(RegisterDevice):
                      description="cycle of the last latched mark (low 32 bits)"),
         ])
 
+    @property
+    def irq_line(self) -> IrqLine | None:
+        """The interrupt line a latched mark pends (with CR.IE), or None."""
+        return self._irq
+
+    @property
+    def wake_event(self) -> ScheduledEvent | None:
+        """The next mark's scheduled event (None while the native wake fires them)."""
+        return self._next if self._wake is None else None
+
+    def wake_capable(self) -> bool:
+        """Whether the native wake could fire the next mark as :meth:`_on_mark` would: a
+        native mark is attached and the mark is scheduled."""
+        event = self._next
+        return (self.native_turn is not None and self._wake is None and event is not None
+                and not event.cancelled and event.priority == 0)
+
+    def hand_to_wake(self, record: Any) -> bool:
+        """Let the native wake fire the marks from now on (``record``: its source record,
+        filled with the event, the exception a mark pends and the C function), and
+        withdraw the next mark from the scheduler; False when it cannot."""
+        if not self.wake_capable():
+            return False
+        event = self._next
+        assert event is not None
+        turn = self.native_turn
+        turn.hand_over(self.count, self.track, self.pes)
+        irq = self._irq
+        record.owned = 1
+        record.irq = 16 + irq.number if irq is not None else -1
+        record.next_cycle, record.next_sequence = event.cycle, event.sequence
+        record.state, record.fire = turn.state_address, turn.fire_address
+        self._withdrawn_head = self._scheduler.withdraw(event)
+        self._wake = record
+        return True
+
+    def take_back_from_wake(self) -> None:
+        """Fire the marks in Python again: fold in what the wake did (the count, the last
+        latch, the samples) and put the next mark, as the wake planned it, back."""
+        record = self._wake
+        if record is None:
+            return
+        self._wake = None
+        record.owned = 0
+        self.count, self.track, self.pes, samples = self.native_turn.take_back()
+        if self.record:
+            self.samples += map(ServoSample._make, samples)
+        event = self._next
+        if event is not None and self._withdrawn_head:
+            self._next = self._scheduler.restore(event, record.next_cycle,
+                                                 record.next_sequence)
+        else:
+            self._next = self._scheduler.schedule_drawn(
+                record.next_cycle, record.next_sequence, self._on_mark, self._event_name)
+
     def reset(self) -> None:
         """No marks seen, flags clear; the next mark one period after cycle 0."""
+        self.take_back_from_wake()
         super().reset()
         self._init_state()
         self._schedule_next()

@@ -1,0 +1,136 @@
+"""The servo mark's turn in C (``COSIM_NATIVE_TURN``, cosim/sync/native_turn.py and
+native_zoh.py) gives the disk seeks of the Python path bit for bit: cycles, instructions,
+located events, syncs, the plant's state, every trace array, the servo's samples, the DAC's
+writes and every metric. Each seek runs three ways: the whole turn in C, the native plant
+runner alone (``plant``), and neither (``0``: PlantRunner and the solver, the reference).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from cosim.sync.native_zoh import NativeZohRunner, turn_library
+from cosim.sync.plant_runner import PlantRunner
+from cosim.testbench import load_testbench, run_variant
+from cosim.testbench.record import RunRecord
+
+ROOT = Path(__file__).resolve().parents[2]
+LONG_SEEK = ROOT / "testbenches" / "disk_seek_long.toml"
+SHORT_SEEK = ROOT / "testbenches" / "disk_seek_short.toml"
+UNTIMED = ("wall_time_s", "real_time_factor")
+
+pytestmark = pytest.mark.skipif(turn_library() is None, reason="_zohturn is not built")
+
+
+def _seek(bench: Path, overrides: list[tuple[str, Any]]) -> RunRecord:
+    return run_variant(load_testbench(bench, overrides))
+
+
+def _assert_same_run(a: RunRecord, b: RunRecord) -> None:
+    sa, sb = a.simulation, b.simulation
+    assert (sa.cycles, sa.cpu.instructions) == (sb.cycles, sb.cpu.instructions)
+    assert sa.runner is not None and sb.runner is not None
+    assert sa.runner.events == sb.runner.events
+    assert sa.runner.syncs == sb.runner.syncs
+    assert sa.runner.cycles == sb.runner.cycles
+    assert np.array_equal(sa.runner.state, sb.runner.state)
+    assert np.array_equal(sa.runner.inputs, sb.runner.inputs)
+    assert sa.runner.output_values() == sb.runner.output_values()
+    assert {k: v for k, v in a.metrics.items() if k not in UNTIMED} == \
+        {k: v for k, v in b.metrics.items() if k not in UNTIMED}
+    assert sa.trace.names() == sb.trace.names()
+    for name in sa.trace.names():
+        assert np.array_equal(sa.trace.get(name).ticks(), sb.trace.get(name).ticks()), name
+        assert np.array_equal(sa.trace.get(name).values(), sb.trace.get(name).values()), name
+    servo_a, servo_b = sa.devices["SERVO0"], sb.devices["SERVO0"]
+    assert servo_a.samples == servo_b.samples
+    assert (servo_a.count, servo_a.track, servo_a.pes) == \
+        (servo_b.count, servo_b.track, servo_b.pes)
+    assert servo_a.registers.words[:] == servo_b.registers.words[:]
+    dac_a, dac_b = sa.devices["DAC0"], sb.devices["DAC0"]
+    assert dac_a.writes == dac_b.writes
+    assert dac_a.dropped == dac_b.dropped
+    assert dac_a.bank.values == dac_b.bank.values
+    assert sa.cpu.clock.sleep_cycles == sb.cpu.clock.sleep_cycles
+
+
+def _three_ways(monkeypatch: pytest.MonkeyPatch, bench: Path,
+                overrides: list[tuple[str, Any]]) -> tuple[RunRecord, ...]:
+    runs = []
+    for mode in ("1", "plant", "0"):
+        monkeypatch.setenv("COSIM_NATIVE_TURN", mode)
+        runs.append(_seek(bench, overrides))
+    return tuple(runs)
+
+
+def test_long_seek_is_the_same_with_the_turn_in_c(
+        monkeypatch: pytest.MonkeyPatch, firmware: Callable[[str, str], Path]) -> None:
+    firmware("hdd-m4f", "demos/disk_servo")
+    turn, plant, python = _three_ways(monkeypatch, LONG_SEEK, [])
+    runner = turn.simulation.runner
+    assert isinstance(runner, NativeZohRunner) and runner.is_native
+    assert type(python.simulation.runner) is PlantRunner
+    # Most marks and DAC writes never reached Python, nor did most syncs.
+    marks = turn.simulation.devices["SERVO0"].native_turn.record.native_marks
+    assert marks > 0.8 * turn.simulation.devices["SERVO0"].count
+    dac = turn.simulation.devices["DAC0"].native
+    assert dac.native_writes > 0.9 * len(turn.simulation.devices["DAC0"].writes)
+    assert runner.native.native_syncs > 0.9 * runner.syncs
+    assert turn.simulation.cpu.wake is not None
+    assert turn.simulation.cpu.wake.wakes() >= marks - 2
+    # The runner alone: the marks and the DAC writes in Python.
+    assert plant.simulation.devices["SERVO0"].native_turn is None
+    assert plant.simulation.devices["DAC0"].native is None
+    assert plant.simulation.runner.native.native_syncs > 0.9 * plant.simulation.runner.syncs
+    # The saturation's crossings were located (by Python, from C's state).
+    assert len(python.simulation.runner.events) > 0
+    _assert_same_run(turn, python)
+    _assert_same_run(plant, python)
+
+
+@pytest.mark.parametrize("overrides", [
+    [],
+    [("globals.auto_seek_tracks", 100)],
+    [("globals.auto_seek_tracks", -10), ("plant.parameters.on_resistance_ohm", "3 ohm")],
+    [("plant.parameters.resonance_hz", "3 kHz")],
+    [("peripherals.DAC0.drop_every", 4)],       # a DAC with faults: its writes in Python
+    [("peripherals.DAC0.update_delay_s", "15 us")],
+    [("peripherals.SERVO0.marks_per_rev", 120)],
+], ids=["one_track", "100_tracks", "back_10_high_r_on", "resonance", "lost_dac", "late_dac",
+        "120_marks"])
+def test_short_seeks_are_the_same_with_the_turn_in_c(
+        monkeypatch: pytest.MonkeyPatch, firmware: Callable[[str, str], Path],
+        overrides: list[tuple[str, Any]]) -> None:
+    firmware("hdd-m4f", "demos/disk_servo")
+    turn, plant, python = _three_ways(monkeypatch, SHORT_SEEK, overrides)
+    assert turn.simulation.devices["SERVO0"].native_turn.record.native_marks > 0
+    _assert_same_run(turn, python)
+    _assert_same_run(plant, python)
+
+
+def test_a_run_in_pieces_and_a_trace_read_midway_are_the_same(
+        monkeypatch: pytest.MonkeyPatch, firmware: Callable[[str, str], Path]) -> None:
+    """Stopping the run between marks and reading the trace folds C's logs in, and the run
+    goes on from there as the Python path does."""
+    from cosim.testbench.assembly import build_simulation
+    from cosim.testbench.runner import trace_names
+
+    firmware("hdd-m4f", "demos/disk_servo")
+    bench = load_testbench(SHORT_SEEK, [])
+    results = []
+    for mode in ("1", "0"):
+        monkeypatch.setenv("COSIM_NATIVE_TURN", mode)
+        sim, _captures = build_simulation(bench, trace_names(bench))
+        lengths = []
+        for until in (30_001, 55_555, 100_000, 163_334, 240_000):
+            sim.run(until_cycles=until, sync_plant=until % 2 == 0)
+            lengths.append(len(sim.trace.get("plant.position_tracks").ticks()))
+        results.append((lengths, sim.trace.get("plant.position_tracks").values().tobytes(),
+                        sim.devices["SERVO0"].samples, sim.devices["DAC0"].writes,
+                        sim.cycles, sim.runner.state.tolist()))
+    assert results[0] == results[1]
