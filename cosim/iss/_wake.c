@@ -80,7 +80,7 @@ typedef struct {
     uint32_t enabled;          /* that exception is enabled in the NVIC */
     int32_t group;             /* its group priority */
     uint32_t handler;          /* its vector */
-    uint32_t reserved;
+    uint32_t declined;         /* out: the call ended at an event the source left to Python */
     uint64_t next_cycle, next_sequence;
     void *state;
     source_fire_fn fire;
@@ -202,8 +202,10 @@ static int fire_source(wake_state *w)
     wake_source *s = &w->source;
     uint64_t next = 0;
     int32_t number = -1;
-    if (s->fire(s->state, s->next_cycle, &next, &number) != 0)
+    if (s->fire(s->state, s->next_cycle, &next, &number) != 0) {
+        s->declined = 1;
         return 0;
+    }
     s->next_cycle = next;
     s->next_sequence = (*w->sequence_counter)++;
     s->fired++;
@@ -376,6 +378,7 @@ static int run_to_wfi(wake_state *w, uint32_t pc)
 uint32_t wake_run(wake_state *w)
 {
     w->pended_count = 0;
+    w->source.declined = 0;
     for (;;) {
         uint32_t handler = 0;
         if (!sleep_until_taken(w, &handler))

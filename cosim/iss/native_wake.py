@@ -64,7 +64,7 @@ class WakeSourceRecord(ctypes.Structure):
 
     _fields_ = (
         ("owned", ctypes.c_uint32), ("irq", ctypes.c_int32), ("enabled", ctypes.c_uint32),
-        ("group", ctypes.c_int32), ("handler", ctypes.c_uint32), ("reserved", ctypes.c_uint32),
+        ("group", ctypes.c_int32), ("handler", ctypes.c_uint32), ("declined", ctypes.c_uint32),
         ("next_cycle", _U64), ("next_sequence", _U64),
         ("state", ctypes.c_void_p), ("fire", ctypes.c_void_p), ("fired", _U64),
     )
@@ -237,7 +237,8 @@ class NativeWake:
         self._fast_return.prepare(False)
         wakes = state.wakes
         outcome = self._run(self._state_pointer)
-        if state.wakes - wakes < WORTHWHILE_WAKES:
+        # (A mark the source left to Python, a plant crossing, says nothing of the next.)
+        if state.wakes - wakes < WORTHWHILE_WAKES and not state.source.declined:
             self._backoff = BACKOFF_SLEEPS
         self._take_back()
         clock = cpu.clock
