@@ -25,6 +25,7 @@ from typing import Any
 from unicorn import arm_const as arm
 from unicorn.unicorn_py3.unicorn import uclib
 
+from cosim.iss.system.exception_state import ExceptionState
 from cosim.iss.timing.clock import ClockState
 from cosim.iss.unicorn_calls import address_of, engine_handle, native_helper
 from cosim.switches import switch_on
@@ -131,25 +132,64 @@ class FastReturn:
         count = state.returned_count
         if count:
             exceptions = self._exceptions
-            clock_state = self._cpu.clock.state
-            now = clock_state.cycles
-            entries = 0
-            for k in range(count):
-                number = state.returned[k]
-                if exceptions.observer is not None:
-                    clock_state.cycles = state.returned_cycles[k]
-                if number & ENTERED:
-                    exceptions.activate(number & ~ENTERED)
-                    entries += 1
-                else:
-                    exceptions.deactivate(number)
-            clock_state.cycles = now
+            observe_log = getattr(exceptions.observer, "observe_log", None)
+            if observe_log is not None and type(exceptions) is ExceptionState:
+                entries = self._flush_to_log(count, observe_log)
+            else:
+                entries = self._flush_items(count)
             state.returned_count = 0
             self._cpu.clock.exception_cycles += ((count - entries) * state.return_cycles
                                                  + entries * state.entry_cycles)
         if state.folded_cycles:
             self._cpu.clock.exception_cycles += state.folded_cycles
             state.folded_cycles = 0
+
+    def _flush_items(self, count: int) -> int:
+        """Apply the log's ``count`` items one by one (the observer told at each, at its
+        cycle); returns how many were entries."""
+        state, exceptions = self.state, self._exceptions
+        clock_state = self._cpu.clock.state
+        now = clock_state.cycles
+        entries = 0
+        for k in range(count):
+            number = state.returned[k]
+            if exceptions.observer is not None:
+                clock_state.cycles = state.returned_cycles[k]
+            if number & ENTERED:
+                exceptions.activate(number & ~ENTERED)
+                entries += 1
+            else:
+                exceptions.deactivate(number)
+        clock_state.cycles = now
+        return entries
+
+    def _flush_to_log(self, count: int, observe_log: Any) -> int:
+        """As :meth:`_flush_items` (ExceptionState.activate and deactivate, in order), for
+        an observer that takes the items it hears of as one log, each at its cycle."""
+        state, exceptions = self.state, self._exceptions
+        pending, active = exceptions.pending, exceptions.active
+        items, at = state.returned[:count], state.returned_cycles[:count]
+        numbers: list[int] = []
+        levels: list[int] = []
+        cycles: list[int] = []
+        entries = 0
+        for number, cycle in zip(items, at, strict=True):
+            if number & ENTERED:
+                number &= ~ENTERED
+                pending.discard(number)
+                active.append(number)
+                entries += 1
+                level = 1
+            elif number in active:
+                active.remove(number)
+                level = 0
+            else:
+                continue
+            numbers.append(number)
+            levels.append(level)
+            cycles.append(cycle)
+        observe_log(numbers, levels, cycles)
+        return entries
 
     def served(self) -> int:
         """How many returns the native hook has made."""

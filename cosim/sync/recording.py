@@ -28,6 +28,7 @@ from cosim.iss.peripherals.device import RegisterDevice
 from cosim.iss.peripherals.gpio import GpioPort
 from cosim.iss.system.exception_state import FIRST_EXTERNAL, exception_name
 from cosim.iss.unicorn_calls import MEM_READ, engine_handle
+from cosim.switches import switch_on
 from cosim.sync.plant_runner import PlantRunner
 from cosim.sync.trace import Channel, ChannelSpec, RealChannelGroup, SignalKind, Trace
 
@@ -178,7 +179,7 @@ class Recorder:
                 raise RecordingError(f"trace name 'irq.{which}': unknown exception "
                                      f"(known: {sorted(numbers)})")
             self._irq_channel(numbers[which])
-        state.observer = self._observe_exception
+        state.observer = _IrqObserver(self)
 
     def _irq_channel(self, number: int) -> Channel:
         channel = self._irq_channels.get(number)
@@ -195,6 +196,18 @@ class Recorder:
             channel = self._irq_channel(number)
         if channel is not None:
             channel.record(self._clock_state.cycles, int(entering))
+
+    def observe_exception_log(self, numbers: Sequence[int], levels: Sequence[int],
+                              cycles: Sequence[int]) -> None:
+        """What ``_observe_exception`` records for each item of a log: exception
+        ``numbers[k]`` entered (level 1) or returned (0) at ``cycles[k]``."""
+        channels, all_irqs = self._irq_channels, self._all_irqs
+        for number, level, cycle in zip(numbers, levels, cycles, strict=True):
+            channel = channels.get(number)
+            if channel is None and all_irqs:
+                channel = self._irq_channel(number)
+            if channel is not None:
+                channel.record(cycle, level)
 
     def _add_register(self, register: str) -> None:
         device_name, _, register_name = register.partition(".")
@@ -223,6 +236,22 @@ class Recorder:
         else:
             raise RecordingError(f"trace name 'fw.{symbol_spec}': type must be :f32 or none")
         self._memory.add(self._trace.channel(spec), image.address_of(symbol), kind == "f32")
+
+
+class _IrqObserver:
+    """The ``irq.*`` trace's exception observer (``ExceptionState.observer``): told of one
+    entry or return, or of a native log of them at once (``observe_log``, for
+    ``FastReturn.flush``; ``COSIM_IRQ_LOG=0``: one call per item)."""
+
+    __slots__ = ("_recorder", "observe_log")
+
+    def __init__(self, recorder: Recorder) -> None:
+        self._recorder = recorder
+        self.observe_log = recorder.observe_exception_log if switch_on("COSIM_IRQ_LOG") \
+            else None
+
+    def __call__(self, number: int, entering: bool) -> None:
+        self._recorder._observe_exception(number, entering)
 
 
 class FirmwareVariables:
