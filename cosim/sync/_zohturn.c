@@ -42,14 +42,20 @@ typedef struct {
     const double *stacked;     /* kept alive by Python */
 } zt_step;
 
+/* Mirrored by ZohTurnSteps in native_zoh.py: the steps of one discretisation, kept
+   across runs (they are a function of the interval alone). */
+typedef struct {
+    uint64_t step_count;
+    zt_step steps[ZT_STEP_SLOTS];
+} zt_steps;
+
 /* Mirrored field for field by ZohTurnMode in native_zoh.py: one linear form's tables. */
 typedef struct {
     const double *table;       /* the affine event table (zoh_step.h) */
     const double *cd;          /* [C D], p rows */
     int64_t table_len;
     uint32_t usable, index;
-    uint64_t step_count;
-    zt_step steps[ZT_STEP_SLOTS];
+    zt_steps *steps;
 } zt_mode;
 
 /* Mirrored field for field by ZohTurnPlant in native_zoh.py. */
@@ -98,6 +104,7 @@ typedef struct {
 
 uint64_t zt_sizeof_plant(void) { return sizeof(zt_plant); }
 uint64_t zt_sizeof_mode(void) { return sizeof(zt_mode); }
+uint64_t zt_sizeof_steps(void) { return sizeof(zt_steps); }
 uint64_t zt_sizeof_dac(void) { return sizeof(zt_dac); }
 uint64_t zt_sizeof_servo(void) { return sizeof(zt_servo); }
 
@@ -108,7 +115,7 @@ static uint64_t bits_of(double h)
     return bits;
 }
 
-static zt_step *find_step(zt_mode *mode, uint64_t bits, int for_new)
+static zt_step *find_step(zt_steps *mode, uint64_t bits, int for_new)
 {
     uint32_t first = (uint32_t)((bits ^ (bits >> 29)) * 0x9E3779B97F4A7C15ull >> 40);
     for (uint32_t k = 0; k < ZT_STEP_SLOTS; k++) {
@@ -123,7 +130,7 @@ static zt_step *find_step(zt_mode *mode, uint64_t bits, int for_new)
 
 /* Python's answer to a fill: the samples and matrices of h_s. 0 when kept, -1 when the
    table is full (Python then clears it with zt_clear_steps and answers again). */
-int zt_set_step(zt_mode *mode, double h_s, uint64_t samples, const double *stacked)
+int zt_set_step(zt_steps *mode, double h_s, uint64_t samples, const double *stacked)
 {
     uint64_t bits = bits_of(h_s);
     if (bits == 0 || samples < 1 || mode->step_count >= ZT_STEP_SLOTS / 2)
@@ -139,7 +146,7 @@ int zt_set_step(zt_mode *mode, double h_s, uint64_t samples, const double *stack
     return 0;
 }
 
-void zt_clear_steps(zt_mode *mode)
+void zt_clear_steps(zt_steps *mode)
 {
     memset(mode->steps, 0, sizeof mode->steps);
     mode->step_count = 0;
@@ -152,7 +159,7 @@ int zt_advance(zt_plant *r, uint64_t cycles)
     if (cycles <= r->cycles)
         return 0;
     zt_mode *mode = r->mode;
-    if (!r->ok || mode == NULL || !mode->usable ||
+    if (!r->ok || mode == NULL || !mode->usable || mode->steps == NULL ||
         (r->log_on && r->log_len >= r->log_cap))
         return 1;
     double target_s = (double)cycles / r->clock_hz;
@@ -160,11 +167,11 @@ int zt_advance(zt_plant *r, uint64_t cycles)
         return 1;
     double h_s = target_s - r->time_s;
     uint64_t bits = bits_of(h_s);
-    zt_step *step = find_step(mode, bits, 0);
+    zt_step *step = find_step(mode->steps, bits, 0);
     if (step == NULL) {
         if (r->fill == NULL || r->fill(mode->index, h_s) != 0)
             return 1;
-        step = find_step(mode, bits, 0);
+        step = find_step(mode->steps, bits, 0);
         if (step == NULL)
             return 1;
     }

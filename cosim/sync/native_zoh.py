@@ -21,6 +21,7 @@ hands the runner to PlantRunner's code for good.
 from __future__ import annotations
 
 import ctypes
+import weakref
 from pathlib import Path
 from typing import Any
 
@@ -50,14 +51,34 @@ class _Step(ctypes.Structure):
     _fields_ = (("h_bits", _u64), ("samples", _u64), ("stacked", _ptr))
 
 
+class ZohTurnSteps(ctypes.Structure):
+    """``zt_steps`` of _zohturn.c: a discretisation's steps by interval length."""
+
+    _fields_ = (("step_count", _u64), ("steps", _Step * STEP_SLOTS))
+
+
 class ZohTurnMode(ctypes.Structure):
     """``zt_mode`` of _zohturn.c: one linear form's event table, [C D] and steps."""
 
     _fields_ = (
         ("table", _ptr), ("cd", _ptr), ("table_len", _i64),
-        ("usable", _u32), ("index", _u32), ("step_count", _u64),
-        ("steps", _Step * STEP_SLOTS),
+        ("usable", _u32), ("index", _u32), ("steps", _ptr),
     )
+
+
+# (discretisation, max event samples) -> its C steps and the arrays they point into: a
+# function of the interval alone, so kept across runs (a testbench run builds a new
+# runner, and a long seek meets about 70 interval lengths).
+_step_tables: weakref.WeakKeyDictionary[Any, dict[int, tuple[ZohTurnSteps, list[Any]]]] = \
+    weakref.WeakKeyDictionary()
+
+
+def _steps_of(disc: Any, max_event_samples: int) -> tuple[ZohTurnSteps, list[Any]]:
+    by_samples = _step_tables.setdefault(disc, {})
+    entry = by_samples.get(max_event_samples)
+    if entry is None:
+        entry = by_samples[max_event_samples] = (ZohTurnSteps(), [])
+    return entry
 
 
 class ZohTurnPlant(ctypes.Structure):
@@ -88,7 +109,8 @@ def turn_library() -> ctypes.CDLL | None:
     if library is None:
         return None
     if id(library) not in _PROTOTYPED:
-        for name in ("zt_sizeof_plant", "zt_sizeof_mode", "zt_sizeof_dac", "zt_sizeof_servo"):
+        for name in ("zt_sizeof_plant", "zt_sizeof_mode", "zt_sizeof_dac", "zt_sizeof_servo",
+                     "zt_sizeof_steps"):
             getattr(library, name).restype = _u64
         library.zt_advance.argtypes = (_ptr, _u64)
         library.zt_advance.restype = ctypes.c_int
@@ -99,7 +121,8 @@ def turn_library() -> ctypes.CDLL | None:
         library.zt_clear_steps.argtypes = (_ptr,)
         _PROTOTYPED.add(id(library))
         if (library.zt_sizeof_plant() != ctypes.sizeof(ZohTurnPlant)
-                or library.zt_sizeof_mode() != ctypes.sizeof(ZohTurnMode)):
+                or library.zt_sizeof_mode() != ctypes.sizeof(ZohTurnMode)
+                or library.zt_sizeof_steps() != ctypes.sizeof(ZohTurnSteps)):
             raise RuntimeError("_zohturn.c and native_zoh.py disagree on the layout")
     return library
 
@@ -356,9 +379,11 @@ class NativeZohRunner(PlantRunner):
             if tables is not None:
                 disc, table, matrix = tables
                 if matrix.shape[0] == self._p:
-                    kept += [table, matrix]
+                    steps = _steps_of(disc, self._solver.max_event_samples)
+                    kept += [table, matrix, steps]
                     mode.table, mode.cd = table.ctypes.data, matrix.ctypes.data
                     mode.table_len = table.shape[0]
+                    mode.steps = ctypes.addressof(steps[0])
                     mode.usable = 1
             entry = (form, specs, mode, disc, kept)
             self._modes[id(form)] = entry
@@ -368,16 +393,17 @@ class NativeZohRunner(PlantRunner):
     def _fill(self, index: int, h_s: float) -> int:
         # Called from C for an interval length its mode has no step of.
         try:
-            _form, _specs, mode, disc, kept = self._mode_list[index]
+            _form, _specs, _mode, disc, kept = self._mode_list[index]
             samples, stacked = self._solver.native_step_for(disc, h_s)
             stacked = np.ascontiguousarray(stacked, dtype=float)
-            pointer = ctypes.addressof(mode)
+            steps, arrays = kept[2]
+            pointer = ctypes.addressof(steps)
             if self._lib.zt_set_step(pointer, h_s, samples, stacked.ctypes.data) != 0:
                 self._lib.zt_clear_steps(pointer)
-                del kept[2:]  # (the table and [C D] stay)
+                arrays.clear()
                 if self._lib.zt_set_step(pointer, h_s, samples, stacked.ctypes.data) != 0:
                     return -1
-            kept.append(stacked)
+            arrays.append(stacked)
             return 0
         except BaseException:  # Python's path then meets the error itself
             return -1
