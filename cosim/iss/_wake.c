@@ -18,6 +18,12 @@
  * conversion start for Python). A run that must be handled in Python is returned
  * untouched (WAKE_RAN); Cpu then does what it does after its own emu_start.
  *
+ * One more event source may be served beside the timers (wake_source): a peripheral
+ * whose periodic event a C function fires (the servo mark, cosim/sync/_zohturn.c, handed
+ * over by ServoDemodulator.hand_to_wake); it takes its turn in the same order, may pend
+ * one exception, and may leave an event to Python (then the wake returns asleep with it
+ * still due).
+ *
  * What the wake did waits in records until Python looks: the timers' SR, anchor and
  * update log here (BasicTimer.flush_native), the entries in the exception log of the
  * interrupt hook's record (fast_return, whose flush applies them in order with the

@@ -16,6 +16,13 @@ the translated code counts, and the wake leaves a run whose last branch's penalt
 still to be settled to Python. An exception observer (the ``irq.*``
 trace) is told of the wake's entries, and of the returns, at their cycles when Python
 replays the exception log: the wake returns to Python each time the log fills.
+
+Beside the timers, one peripheral with a periodic event of its own can be a native event
+source: a servo demodulator whose marks ``cosim.sync.native_turn`` fires in C
+(:meth:`ServoDemodulator.hand_to_wake
+<cosim.iss.peripherals.servo_demod.ServoDemodulator.hand_to_wake>`). Its event takes its
+turn in the same order; a mark the source leaves to Python (a plant crossing) ends the
+call with the core asleep and the mark still due, for Python to fire.
 """
 
 from __future__ import annotations

@@ -12,7 +12,9 @@ replay and every other register take the Python callback as before, so the run i
 same either way (``COSIM_NATIVE_TIMING=0`` or ``COSIM_FASTIO=0`` keep Python;
 tests/testbenches/test_disk_fast_paths.py compares). A plain DAC's DR store is then
 applied by the DAC itself in one call (``COSIM_DIRECT_DAC=0``: through the device's
-layers, the same run).
+layers, the same run). A C function may apply a served word's stores itself
+(:meth:`TimedWrites.apply_natively`: the DAC store of :mod:`cosim.sync.native_turn`), the
+Python apply taking what it leaves.
 
 A block's plan (its stores, their address operands and cost prefixes) is handed to C
 once and dropped whenever the block costs it was built from may change: the code

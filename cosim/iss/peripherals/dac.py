@@ -17,7 +17,8 @@ A lost write leaves the output at its previous value; ``dropped`` lists them.
 With no fault option, a DR write can be served natively (:mod:`cosim.sync.fastio` sets
 ``native``): the output code, the count of accepted writes and the (cycle, volts) log
 then live in the native record until :meth:`flush_native` folds them in, which every
-Python access, ``writes`` and a reset do first.
+Python access, ``writes`` and a reset do first. :mod:`cosim.sync.native_turn` sets a
+record of the same fields when its C code applies the DR stores to a native ZOH plant.
 """
 
 from __future__ import annotations

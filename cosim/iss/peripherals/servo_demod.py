@@ -23,6 +23,12 @@ serves in place: with the library built (and ``COSIM_FASTIO``/``COSIM_NATIVE_SER
 Python (:meth:`ServoDemodulator.native_pages`). Python writes the same record at each
 mark, so both paths see one state.
 
+The marks themselves can be fired in C too: ``cosim.sync.native_turn`` sets
+``native_turn`` when the head position comes from a plant the native ZOH runner holds,
+and the native wake (:mod:`cosim.iss.native_wake`) then fires each mark as
+:meth:`ServoDemodulator._on_mark` would while the core sleeps (:meth:`hand_to_wake`),
+logging the samples until :meth:`take_back_from_wake` folds them in.
+
 Registers (offsets from the base):
   0x00 CR      EN(0) IE(1)
   0x04 SR      MARK(0, W1C) OVR(1, W1C)
