@@ -87,6 +87,10 @@ class NativeMark:
         self.fire_address = ctypes.cast(library.zt_fire_mark, ctypes.c_void_p).value
         self._runner = runner
 
+    def usable(self) -> bool:
+        """Whether C may fire the marks now (the runner still holds the plant in C)."""
+        return self._runner.is_native
+
     def hand_over(self, count: int, track: int, pes: int) -> None:
         """The servo's count and last latch, for C to go on from."""
         record = self.record

@@ -30,6 +30,7 @@ import numpy as np
 from cosim.analog.plant import Plant
 from cosim.analog.solvers.zoh import ZohSolver
 from cosim.analog.solvers.zoh_native import MAX_INPUTS, MAX_STATES
+from cosim.iss.fast_return import fast_paths_enabled
 from cosim.iss.scheduler import CycleScheduler
 from cosim.iss.unicorn_calls import native_helper
 from cosim.switches import OFF_VALUES, switch_value
@@ -96,9 +97,10 @@ class ZohTurnPlant(ctypes.Structure):
 
 
 def turn_mode() -> str:
-    """``COSIM_NATIVE_TURN``: "all" (default), "plant" or "off"."""
+    """``COSIM_NATIVE_TURN``: "all" (default), "plant" or "off" (also with every fast
+    path off, ``COSIM_FASTIO=0``)."""
     value = switch_value(ENV_VAR)
-    if value in OFF_VALUES:
+    if value in OFF_VALUES or not fast_paths_enabled():
         return "off"
     return "plant" if value == "plant" else "all"
 

@@ -133,6 +133,7 @@ def test_a_run_in_pieces_and_a_trace_read_midway_are_the_same(
         results.append((lengths, sim.trace.get("plant.position_tracks").values().tobytes(),
                         sim.devices["SERVO0"].samples, sim.devices["DAC0"].writes,
                         sim.cycles, sim.runner.state.tolist()))
+    assert results[0][0]  # the sink heard of the saturation
     assert results[0] == results[1]
 
 
@@ -151,3 +152,31 @@ def test_the_irq_trace_told_the_exception_log_at_once_is_the_same(
         monkeypatch.delenv("COSIM_IRQ_LOG")
         assert len(at_once.simulation.trace.get("irq.IRQ7").ticks()) > 200
         _assert_same_run(at_once, one_by_one)
+
+
+def test_a_runner_given_an_event_sink_goes_on_in_python_from_where_c_left_it(
+        monkeypatch: pytest.MonkeyPatch, firmware: Callable[[str, str], Path]) -> None:
+    """An event wired to a sink midway (as a physics watchpoint or an IRQ wiring would)
+    hands the plant to PlantRunner's code for good; the marks then stay in Python."""
+    from cosim.testbench.assembly import build_simulation
+    from cosim.testbench.runner import trace_names
+
+    firmware("hdd-m4f", "demos/disk_servo")
+    bench = load_testbench(LONG_SEEK, [])
+    results = []
+    for mode in ("1", "0"):
+        monkeypatch.setenv("COSIM_NATIVE_TURN", mode)
+        sim, _captures = build_simulation(bench, trace_names(bench))
+        sim.run(until_cycles=100_001)
+        crossings: list[tuple[int, bool]] = []
+        sim.runner.connect_event("saturate", lambda cycle, level: crossings.append(
+            (cycle, level)))
+        if mode == "1":
+            assert isinstance(sim.runner, NativeZohRunner) and not sim.runner.is_native
+            assert not sim.devices["SERVO0"].wake_capable()
+        sim.run(until_cycles=1_600_000)
+        results.append((crossings, sim.runner.events, sim.cycles, sim.runner.state.tolist(),
+                        sim.trace.get("plant.velocity_m_s").values().tobytes(),
+                        sim.devices["SERVO0"].samples, sim.devices["DAC0"].writes))
+    assert results[0][0]  # the sink heard of the saturation
+    assert results[0] == results[1]

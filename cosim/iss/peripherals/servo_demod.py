@@ -215,7 +215,7 @@ class ServoDemodulator(RegisterDevice):
         native mark is attached and the mark is scheduled."""
         event = self._next
         return (self.native_turn is not None and self._wake is None and event is not None
-                and not event.cancelled and event.priority == 0)
+                and not event.cancelled and event.priority == 0 and self.native_turn.usable())
 
     def hand_to_wake(self, record: Any) -> bool:
         """Let the native wake fire the marks from now on (``record``: its source record,
