@@ -17,7 +17,7 @@ typedef int (*fr_return_fn)(void *uc, const void *config, uint32_t exc_return,
                             uint32_t *frame_out);
 typedef void (*python_hook_fn)(void *uc, uint32_t number, void *user);
 
-#define FAST_MAX_RETURNED 64
+#define FAST_MAX_RETURNED 256
 #define FAST_ENTERED 0x80000000u   /* a log item that is an entry, not a return */
 
 /* The cycle clock's block_profile (_cycleclock.c). */

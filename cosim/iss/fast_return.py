@@ -30,7 +30,7 @@ from cosim.iss.timing.clock import ClockState
 from cosim.iss.unicorn_calls import address_of, engine_handle, native_helper
 from cosim.switches import switch_on
 
-MAX_RETURNED = 64  # as _fastreturn.h's FAST_MAX_RETURNED
+MAX_RETURNED = 256  # as _fastreturn.h's FAST_MAX_RETURNED
 ENTERED = 0x80000000  # a log item that is an entry (the native wake's), not a return
 # "0" keeps every native fast path off: this hook, and cosim.sync's plant and peripherals.
 FASTIO_ENV_VAR = "COSIM_FASTIO"
