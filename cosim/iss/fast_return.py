@@ -169,6 +169,15 @@ class FastReturn:
         state, exceptions = self.state, self._exceptions
         pending, active = exceptions.pending, exceptions.active
         items, at = state.returned[:count], state.returned_cycles[:count]
+        first, half = items[0], count // 2
+        if first & ENTERED and count % 2 == 0 and (first & ~ENTERED) not in active \
+                and items[0::2] == [first] * half and items[1::2] == [first & ~ENTERED] * half:
+            # One exception entered and returned, again and again (a periodic interrupt
+            # served by the native wake): the active list is as it was.
+            number = first & ~ENTERED
+            pending.discard(number)
+            observe_log([number] * count, [1, 0] * half, at)
+            return half
         numbers: list[int] = []
         levels: list[int] = []
         cycles: list[int] = []

@@ -202,6 +202,13 @@ class Recorder:
         """What ``_observe_exception`` records for each item of a log: exception
         ``numbers[k]`` entered (level 1) or returned (0) at ``cycles[k]``."""
         channels, all_irqs = self._irq_channels, self._all_irqs
+        if numbers and numbers.count(numbers[0]) == len(numbers):  # one exception's log
+            channel = channels.get(numbers[0])
+            if channel is None and all_irqs:
+                channel = self._irq_channel(numbers[0])
+            if channel is not None:
+                channel.record_levels(cycles, levels)
+            return
         for number, level, cycle in zip(numbers, levels, cycles, strict=True):
             channel = channels.get(number)
             if channel is None and all_irqs:

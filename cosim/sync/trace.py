@@ -15,6 +15,7 @@ from __future__ import annotations
 import enum
 import itertools
 import json
+import operator
 import os
 import re
 import zipfile
@@ -99,6 +100,12 @@ class Channel:
         """``value`` at every tick of ``ticks`` (increasing), exactly as a ``record`` call
         per tick would store it."""
         for tick in ticks:
+            self.record(tick, value)
+
+    def record_levels(self, ticks: Sequence[int], values: Sequence[float | int]) -> None:
+        """``record(ticks[k], values[k])`` for every k, in order (an exception's entries
+        and returns from a native log)."""
+        for tick, value in zip(ticks, values, strict=True):
             self.record(tick, value)
 
     def _reject_tick(self, tick: int) -> None:
@@ -202,6 +209,30 @@ class _DigitalChannel(_ChangesChannel):
             self._reject_tick_type(tick)
         self._last_tick = tick
         self._last_value = value
+
+
+    def record_levels(self, ticks: Sequence[int], values: Sequence[float | int]) -> None:
+        """``record(ticks[k], values[k])`` for every k, in order: at once when the levels
+        alternate from a change on (no repeat to drop) and the ticks do not decrease."""
+        count = len(ticks)
+        if count != len(values):
+            raise ValueError(f"{len(values)} values for {count} ticks")
+        if count and values[0] != self._last_value and values[0] in _DIGITAL_LEVELS \
+                and ticks[0] >= self._last_tick and all(map(operator.le, ticks, ticks[1:])) \
+                and (count == 1 or (values[1] != values[0] and values[1] in _DIGITAL_LEVELS
+                                    and values[0::2] == [values[0]] * ((count + 1) // 2)
+                                    and values[1::2] == [values[1]] * (count // 2))):
+            try:  # (ints only, as record's appends take: converted before anything changes)
+                new_ticks, new_values = array("q", ticks), array("q", values)
+            except TypeError:
+                pass
+            else:
+                self._values.extend(new_values)
+                self._ticks.extend(new_ticks)
+                self._last_tick = ticks[-1]
+                self._last_value = values[-1]
+                return
+        super().record_levels(ticks, values)
 
 
 class _IntegerChannel(_ChangesChannel):

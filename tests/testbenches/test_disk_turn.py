@@ -169,7 +169,8 @@ def test_a_runner_given_an_event_sink_goes_on_in_python_from_where_c_left_it(
         sim, _captures = build_simulation(bench, trace_names(bench))
         sim.run(until_cycles=100_001)
         crossings: list[tuple[int, bool]] = []
-        sim.runner.connect_event("saturate", lambda cycle, level: crossings.append(
+        heard = crossings.append
+        sim.runner.connect_event("saturate", lambda cycle, level, heard=heard: heard(
             (cycle, level)))
         if mode == "1":
             assert isinstance(sim.runner, NativeZohRunner) and not sim.runner.is_native
