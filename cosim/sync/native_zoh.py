@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import ctypes
 import weakref
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -143,6 +144,30 @@ def native_zoh_eligible(plant: Any, solver: Any) -> bool:
     return 0 < n <= MAX_STATES and m <= MAX_INPUTS and 0 < p <= MAX_OUTPUTS
 
 
+class _FoldingListeners(_Listeners):
+    """``on_commit``: the commits C logged for the listeners there are recorded before
+    the list changes."""
+
+    def __init__(self, before: Callable[[], None], changed: Callable[[], None]) -> None:
+        super().__init__(changed)
+        self._before = before
+
+    def append(self, listener: Callable[[int], None]) -> None:
+        """Add a listener."""
+        self._before()
+        super().append(listener)
+
+    def remove(self, listener: Callable[[int], None]) -> None:
+        """Remove a listener."""
+        self._before()
+        super().remove(listener)
+
+    def clear(self) -> None:
+        """Remove every listener."""
+        self._before()
+        super().clear()
+
+
 class NativeZohRunner(PlantRunner):
     """A PlantRunner whose state, inputs and time live in ``native`` (a ZohTurnPlant).
 
@@ -177,7 +202,7 @@ class NativeZohRunner(PlantRunner):
         self._native_plant = plant
         self._native_solver = solver
         super().__init__(plant, solver, clock_hz, scheduler, lookahead_cycles=lookahead_cycles)
-        self.on_commit = _Listeners(self._update_ok)
+        self.on_commit = _FoldingListeners(self.flush_native, self._update_ok)
         self._update_ok()
 
     @property
@@ -186,7 +211,6 @@ class NativeZohRunner(PlantRunner):
         return self._python is None
 
     def _update_ok(self) -> None:
-        self.flush_native()
         listeners = self.on_commit
         self.native.log_on = 1 if listeners else 0
         self.native.ok = int(self._python is None and (not listeners or (
@@ -218,7 +242,7 @@ class NativeZohRunner(PlantRunner):
         if bulk is not None:
             bulk(ticks, values, p)
             return
-        # (The listeners changed while C logged: _update_ok folds before that.)
+        # (The listeners changed while C logged: _FoldingListeners folds before that.)
         raise RuntimeError("native plant commits logged without their recorder")
 
     def _to_python(self) -> None:

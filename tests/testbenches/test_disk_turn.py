@@ -181,3 +181,34 @@ def test_a_runner_given_an_event_sink_goes_on_in_python_from_where_c_left_it(
                         sim.devices["SERVO0"].samples, sim.devices["DAC0"].writes))
     assert results[0][0]  # the sink heard of the saturation
     assert results[0] == results[1]
+
+
+def test_a_commit_listener_added_midway_hears_every_later_sync(
+        monkeypatch: pytest.MonkeyPatch, firmware: Callable[[str, str], Path]) -> None:
+    """The commits C logged for the trace are recorded before the listeners change, and
+    with a listener of its own the plant then syncs in Python, each heard."""
+    from cosim.testbench.assembly import build_simulation
+    from cosim.testbench.runner import trace_names
+
+    firmware("hdd-m4f", "demos/disk_servo")
+    bench = load_testbench(SHORT_SEEK, [])
+    results = []
+    for mode in ("1", "0"):
+        monkeypatch.setenv("COSIM_NATIVE_TURN", mode)
+        sim, _captures = build_simulation(bench, trace_names(bench))
+        sim.run(until_cycles=100_001, sync_plant=False)
+        runner = sim.runner
+        heard: list[tuple[int, list[float]]] = []
+
+        def listener(cycle: int, runner: Any = runner, heard: Any = heard) -> None:
+            heard.append((cycle, list(runner.output_values())))
+
+        runner.on_commit.append(listener)
+        sim.run(until_cycles=200_000)
+        runner.on_commit.remove(listener)
+        sim.run(until_cycles=300_000)
+        results.append((heard, sim.trace.get("plant.current_A").ticks().tobytes(),
+                        sim.trace.get("plant.current_A").values().tobytes(),
+                        sim.devices["SERVO0"].samples, sim.cycles))
+    assert len(results[0][0]) > 50
+    assert results[0] == results[1]
