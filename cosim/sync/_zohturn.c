@@ -120,36 +120,37 @@ static zt_step *find_step(zt_steps *mode, uint64_t bits, int for_new)
     uint32_t first = (uint32_t)((bits ^ (bits >> 29)) * 0x9E3779B97F4A7C15ull >> 40);
     for (uint32_t k = 0; k < ZT_STEP_SLOTS; k++) {
         zt_step *step = &mode->steps[(first + k) & (ZT_STEP_SLOTS - 1)];
-        if (step->h_bits == 0)
+        /* (acquire: a slot's samples and matrices are written before its key) */
+        uint64_t key = __atomic_load_n(&step->h_bits, __ATOMIC_ACQUIRE);
+        if (key == 0)
             return for_new ? step : NULL;
-        if (step->h_bits == bits)
+        if (key == bits)
             return step;
     }
     return NULL;
 }
 
 /* Python's answer to a fill: the samples and matrices of h_s. 0 when kept, -1 when the
-   table is full (Python then clears it with zt_clear_steps and answers again). */
+   table is full (that interval's syncs then take Python's path). Entries are never
+   changed or removed: runs in other threads may be reading them without the GIL (the
+   table is shared across runs; Python serialises the writers). */
 int zt_set_step(zt_steps *mode, double h_s, uint64_t samples, const double *stacked)
 {
     uint64_t bits = bits_of(h_s);
-    if (bits == 0 || samples < 1 || mode->step_count >= ZT_STEP_SLOTS / 2)
+    if (bits == 0 || samples < 1)
         return -1;
     zt_step *step = find_step(mode, bits, 1);
     if (step == NULL)
         return -1;
-    if (step->h_bits == 0)
-        mode->step_count++;
-    step->h_bits = bits;
+    if (__atomic_load_n(&step->h_bits, __ATOMIC_ACQUIRE) == bits)
+        return 0;  /* (given already) */
+    if (mode->step_count >= ZT_STEP_SLOTS / 2)
+        return -1;
     step->samples = samples;
     step->stacked = stacked;
+    __atomic_store_n(&step->h_bits, bits, __ATOMIC_RELEASE);
+    mode->step_count++;
     return 0;
-}
-
-void zt_clear_steps(zt_steps *mode)
-{
-    memset(mode->steps, 0, sizeof mode->steps);
-    mode->step_count = 0;
 }
 
 /* PlantRunner.advance_to for a quiet interval: 0 committed (or nothing to do: `cycles`

@@ -21,6 +21,7 @@ hands the runner to PlantRunner's code for good.
 from __future__ import annotations
 
 import ctypes
+import threading
 import weakref
 from collections.abc import Callable
 from pathlib import Path
@@ -75,12 +76,18 @@ _step_tables: weakref.WeakKeyDictionary[Any, dict[int, tuple[ZohTurnSteps, list[
     weakref.WeakKeyDictionary()
 
 
+# Held while a table is written: runs in several threads share the tables (their C
+# readers never take this lock; see zt_set_step).
+_step_tables_lock = threading.Lock()
+
+
 def _steps_of(disc: Any, max_event_samples: int) -> tuple[ZohTurnSteps, list[Any]]:
-    by_samples = _step_tables.setdefault(disc, {})
-    entry = by_samples.get(max_event_samples)
-    if entry is None:
-        entry = by_samples[max_event_samples] = (ZohTurnSteps(), [])
-    return entry
+    with _step_tables_lock:
+        by_samples = _step_tables.setdefault(disc, {})
+        entry = by_samples.get(max_event_samples)
+        if entry is None:
+            entry = by_samples[max_event_samples] = (ZohTurnSteps(), [])
+        return entry
 
 
 class ZohTurnPlant(ctypes.Structure):
@@ -121,7 +128,6 @@ def turn_library() -> ctypes.CDLL | None:
         library.zt_set_input.restype = ctypes.c_int
         library.zt_set_step.argtypes = (_ptr, _f64, _u64, _ptr)
         library.zt_set_step.restype = ctypes.c_int
-        library.zt_clear_steps.argtypes = (_ptr,)
         _PROTOTYPED.add(id(library))
         if (library.zt_sizeof_plant() != ctypes.sizeof(ZohTurnPlant)
                 or library.zt_sizeof_mode() != ctypes.sizeof(ZohTurnMode)
@@ -423,13 +429,11 @@ class NativeZohRunner(PlantRunner):
             samples, stacked = self._solver.native_step_for(disc, h_s)
             stacked = np.ascontiguousarray(stacked, dtype=float)
             steps, arrays = kept[2]
-            pointer = ctypes.addressof(steps)
-            if self._lib.zt_set_step(pointer, h_s, samples, stacked.ctypes.data) != 0:
-                self._lib.zt_clear_steps(pointer)
-                arrays.clear()
-                if self._lib.zt_set_step(pointer, h_s, samples, stacked.ctypes.data) != 0:
-                    return -1
-            arrays.append(stacked)
+            with _step_tables_lock:
+                if self._lib.zt_set_step(ctypes.addressof(steps), h_s, samples,
+                                         stacked.ctypes.data) != 0:
+                    return -1  # (the table is full: this length syncs in Python)
+                arrays.append(stacked)  # C points into it from now on
             return 0
         except BaseException:  # Python's path then meets the error itself
             return -1

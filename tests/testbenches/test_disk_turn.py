@@ -212,3 +212,47 @@ def test_a_commit_listener_added_midway_hears_every_later_sync(
                         sim.devices["SERVO0"].samples, sim.cycles))
     assert len(results[0][0]) > 50
     assert results[0] == results[1]
+
+
+def test_interval_lengths_past_a_full_step_table_sync_in_python_alike(
+        monkeypatch: pytest.MonkeyPatch, firmware: Callable[[str, str], Path]) -> None:
+    """A mode's table of steps holds 256 interval lengths; the syncs over any other length
+    take Python's path, with the same results. (Private discretisations: the table of a
+    shared one would stay full for the tests after.)"""
+    import ctypes
+
+    from cosim.sync import native_zoh
+    from cosim.testbench.assembly import build_simulation
+    from cosim.testbench.runner import trace_names
+
+    firmware("hdd-m4f", "demos/disk_servo")
+    monkeypatch.setenv("COSIM_SHARED_ZOH", "0")
+    bench = load_testbench(SHORT_SEEK, [])
+    results = []
+    for mode in ("1", "0"):
+        monkeypatch.setenv("COSIM_NATIVE_TURN", mode)
+        sim, _captures = build_simulation(bench, trace_names(bench))
+        runner = sim.runner
+        if mode == "1":
+            assert isinstance(runner, NativeZohRunner)
+            library = native_zoh.turn_library()
+            assert library is not None
+            dummy = np.zeros(1)
+            solver = runner.solver
+            disc = solver.discretisation(runner.plant)   # the linear mode's
+            steps, arrays = native_zoh._steps_of(disc, solver.max_event_samples)
+            arrays.append(dummy)
+            for k in range(native_zoh.STEP_SLOTS // 2):   # lengths no sync has
+                assert library.zt_set_step(ctypes.addressof(steps), 1e-300 * (k + 1), 1,
+                                           dummy.ctypes.data) == 0
+            assert library.zt_set_step(ctypes.addressof(steps), 1.0, 1,
+                                       dummy.ctypes.data) == -1
+        sim.run(until_cycles=400_000)
+        if mode == "1":
+            assert runner.native.native_syncs == 0  # the linear mode's every sync
+            assert runner.syncs > 100
+        results.append((sim.trace.get("plant.position_tracks").values().tobytes(),
+                        sim.trace.get("plant.position_tracks").ticks().tobytes(),
+                        sim.devices["SERVO0"].samples, sim.devices["DAC0"].writes,
+                        runner.state.tolist(), runner.syncs, sim.cycles))
+    assert results[0] == results[1]
