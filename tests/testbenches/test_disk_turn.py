@@ -143,13 +143,13 @@ def test_the_irq_trace_told_the_exception_log_at_once_is_the_same(
     log as one list instead of one observer call per entry and return."""
     firmware("hdd-m4f", "demos/disk_servo")
     for bench in (LONG_SEEK, SHORT_SEEK):
+        monkeypatch.setenv("COSIM_IRQ_LOG", "1")
         at_once = _seek(bench, [])
         observer = at_once.simulation.cpu.scs.state.observer
         assert getattr(observer, "observe_log", None) is not None
         monkeypatch.setenv("COSIM_IRQ_LOG", "0")
         one_by_one = _seek(bench, [])
         assert one_by_one.simulation.cpu.scs.state.observer.observe_log is None
-        monkeypatch.delenv("COSIM_IRQ_LOG")
         assert len(at_once.simulation.trace.get("irq.IRQ7").ticks()) > 200
         _assert_same_run(at_once, one_by_one)
 
