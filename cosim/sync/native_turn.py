@@ -91,10 +91,12 @@ class NativeMark:
         """Whether C may fire the marks now (the runner still holds the plant in C)."""
         return self._runner.is_native
 
-    def hand_over(self, count: int, track: int, pes: int) -> None:
-        """The servo's count and last latch, for C to go on from."""
+    def hand_over(self, count: int, track: int, pes: int, keep_samples: bool) -> None:
+        """The servo's count, last latch and whether it keeps samples, for C to go on
+        from."""
         record = self.record
         record.count, record.track, record.pes, record.log_len = count, track, pes, 0
+        record.record = int(keep_samples)
 
     def take_back(self) -> tuple[int, int, int, list[tuple[int, float, int, int]]]:
         """(count, TRACK, PES, samples as (cycle, position, track, pes)) as C left them."""

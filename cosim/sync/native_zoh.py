@@ -201,7 +201,6 @@ class NativeZohRunner(PlantRunner):
         # id(form) -> (form, events, mode record, discretisation, arrays C points into)
         self._modes: dict[int, tuple[Any, ...]] = {}
         self._mode_list: list[tuple[Any, ...]] = []
-        self._fill_error: BaseException | None = None
         self._fill_callback = _FILL(self._fill)
         native.fill = ctypes.cast(self._fill_callback, ctypes.c_void_p).value
         self._python: dict[str, Any] | None = None  # the state, once Python holds it

@@ -226,7 +226,7 @@ class ServoDemodulator(RegisterDevice):
         event = self._next
         assert event is not None
         turn = self.native_turn
-        turn.hand_over(self.count, self.track, self.pes)
+        turn.hand_over(self.count, self.track, self.pes, self.record)
         irq = self._irq
         record.owned = 1
         record.irq = 16 + irq.number if irq is not None else -1
