@@ -12,7 +12,9 @@ replay and every other register take the Python callback as before, so the run i
 same either way (``COSIM_NATIVE_TIMING=0`` or ``COSIM_FASTIO=0`` keep Python;
 tests/testbenches/test_disk_fast_paths.py compares). A plain DAC's DR store is then
 applied by the DAC itself in one call (``COSIM_DIRECT_DAC=0``: through the device's
-layers, the same run).
+layers, the same run). A C function may apply a served word's stores itself
+(:meth:`TimedWrites.apply_natively`: the DAC store of :mod:`cosim.sync.native_turn`), the
+Python apply taking what it leaves.
 
 A block's plan (its stores, their address operands and cost prefixes) is handed to C
 once and dropped whenever the block costs it was built from may change: the code
@@ -67,6 +69,9 @@ class TimedWriteRegion(ctypes.Structure):
         ("replay_pending", ctypes.c_uint32), ("registers", ctypes.c_uint32),
         ("offsets", ctypes.c_uint32 * MAX_REGISTERS),
         ("native_accesses", ctypes.c_uint64), ("python_accesses", ctypes.c_uint64),
+        ("native_apply", ctypes.c_void_p * MAX_REGISTERS),
+        ("native_state", ctypes.c_void_p * MAX_REGISTERS),
+        ("native_applied", ctypes.c_uint64),
         ("plans", _Plan * PLAN_SLOTS),
     )
 
@@ -203,6 +208,20 @@ class TimedWrites:
         if store is not None:
             self._directs[page][address - page] = self._cpu.mmio.timed_store_applier(
                 address, device, store)
+
+    def apply_natively(self, address: int, function: int, state: int) -> bool:
+        """Have the C function ``function(state, offset, value, cycle)`` apply the word
+        stores to the served register at ``address`` (0: applied; else the Python apply
+        does, as before); False when no served register is there."""
+        page = address & ~(PAGE_BYTES - 1)
+        region = self._regions.get(page)
+        if region is None:
+            return False
+        for k in range(region.registers):
+            if region.offsets[k] == address - page:
+                region.native_apply[k], region.native_state[k] = function, state
+                return True
+        return False
 
     def native_pages(self, page: int) -> NativeMmio | None:
         """The C callbacks and region record of ``page``, when it holds a served register."""
