@@ -49,10 +49,12 @@ class MmioAccesses:
         self._pc = pc
         self._stop = stop
         self.locator = self._locator = AccessLocator(uc)
-        # The native fast path's state (cosim.sync.fastio), told about replays; and what
-        # drops its plans when the code changes.
-        self.native: Any = None
-        self.forget_native_code: Callable[[], None] | None = None
+        # The native paths' records (cosim.sync.fastio, fastgpio, timed_writes), each with
+        # a ``replay_pending`` flag: 1 while an access waits to be replayed, which C then
+        # leaves to Python. And what drops their plans when the code changes.
+        self._replay_records: list[Any] = []
+        self._replay_flag = 0
+        self._code_listeners: list[Callable[[], None]] = []
         # A native locator with the same rules (cosim.sync.fastgpio): (address, is_write,
         # value) -> the cycle, or -1 where only stop-and-replay can time the access.
         self.native_locate: Callable[[int, int, int], int] | None = None
@@ -73,21 +75,37 @@ class MmioAccesses:
         assert self.pending is not None
         self._replay_cycles = self._clock.cycles
         self._replay = self.pending
-        if self.native is not None:
-            self.native.replay_pending = 1
+        self._set_replay_flag(1)
         return self.pending
 
     def cancel_replay(self) -> None:
         """The code that was to rerun the access will not (an exception, a jump)."""
         self._replay = None
-        if self.native is not None:
-            self.native.replay_pending = 0
+        self._set_replay_flag(0)
 
     def forget_code(self) -> None:
-        """The code in memory changed: drop the decoded blocks."""
+        """The code in memory changed: drop the decoded blocks, and every native plan."""
         self._locator.forget()
-        if self.forget_native_code is not None:
-            self.forget_native_code()
+        for listener in self._code_listeners:
+            listener()
+
+    def add_replay_record(self, record: Any) -> None:
+        """Keep ``record.replay_pending`` (a native path's ctypes record) equal to the
+        replay flag from now on."""
+        record.replay_pending = self._replay_flag
+        self._replay_records.append(record)
+
+    def on_code_change(self, listener: Callable[[], None]) -> None:
+        """Call ``listener()`` whenever the code in memory changes (after the decoded
+        blocks are dropped)."""
+        self._code_listeners.append(listener)
+
+    def _set_replay_flag(self, value: int) -> None:
+        # Every exception entry cancels a replay: mostly there is nothing to tell.
+        if value != self._replay_flag:
+            self._replay_flag = value
+            for record in self._replay_records:
+                record.replay_pending = value
 
     def set_alignment_trap(self, enabled: bool) -> None:
         """Fault unaligned accesses (CCR.UNALIGN_TRP) or not."""
@@ -204,8 +222,7 @@ class MmioAccesses:
 
     def _end_replay(self) -> None:
         self._replay = None
-        if self.native is not None:
-            self.native.replay_pending = 0
+        self._set_replay_flag(0)
 
     def _cycle_of_access(self, address: int, is_write: bool, value: int | None, *,
                          stop_after: bool) -> int | None:

@@ -109,21 +109,11 @@ class FastGpio:
         self._kept: list[Any] = [clock_state]
         self._regions: dict[int, GpioRegion] = {}
         self.ports: list[GpioPort] = []
-        # A replayed store is Python's: C reads the flag MmioAccesses.begin_replay sets,
-        # in this record or in the record of the native path that was there first.
-        shared = cpu.mmio.native
-        if shared is None:
-            cpu.mmio.native = shared = state
-        state.replay_flag = ctypes.addressof(shared) + type(shared).replay_pending.offset
-        self._kept.append(shared)
-        forget = cpu.mmio.forget_native_code
-
-        def forget_code() -> None:
-            library.fg_forget_plans(ctypes.addressof(state))
-            if forget is not None:
-                forget()
-
-        cpu.mmio.forget_native_code = forget_code
+        # A replayed store is Python's: C reads the flag MmioAccesses.begin_replay sets.
+        cpu.mmio.add_replay_record(state)
+        state.replay_flag = ctypes.addressof(state) + GpioCpu.replay_pending.offset
+        cpu.mmio.on_code_change(functools.partial(library.fg_forget_plans,
+                                                  ctypes.addressof(state)))
         # Every other timed access of this CPU is located by the same C code too, and
         # the basic timers' CNT reads and SR clears and the UARTs' SR and CR reads are
         # served in C with it (cosim.sync.fastregs).

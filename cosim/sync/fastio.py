@@ -126,8 +126,8 @@ class FastIo:
         self._regions: dict[int, FastIoRegion] = {}
         self.adcs: list[Adc] = []
         self.dacs: list[Dac] = []
-        cpu.mmio.native = state
-        cpu.mmio.forget_native_code = self.forget_code
+        cpu.mmio.add_replay_record(state)
+        cpu.mmio.on_code_change(self.forget_code)
         # A plan holds the cycle of each access inside its block: it goes with the cost.
         cpu.clock.costs.on_change(self.forget_code)
         scheduler = cpu.scheduler

@@ -76,36 +76,6 @@ class TimedWriteRegion(ctypes.Structure):
     )
 
 
-class _ReplayFlags:
-    """MmioAccesses.native when no fast path holds it: the replay flag, told to every
-    region (MmioAccesses sets ``replay_pending`` on it)."""
-
-    def __init__(self, regions: dict[int, TimedWriteRegion], previous: Any) -> None:
-        self._regions = regions
-        self._previous = previous
-        self._pending = int(previous.replay_pending) if previous is not None else 0
-
-    @property
-    def replay_pending(self) -> int:
-        """1 while an access waits to be replayed."""
-        return self._pending
-
-    @replay_pending.setter
-    def replay_pending(self, value: int) -> None:
-        # Only this setter writes the flags (every exception entry clears them: mostly
-        # nothing to do).
-        if value == self._pending:
-            return
-        self._pending = value
-        for region in self._regions.values():
-            region.replay_pending = value
-        if self._previous is not None:
-            self._previous.replay_pending = value
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._previous, name)
-
-
 def timing_library() -> ctypes.CDLL | None:
     """``_timedwrite`` when built and not switched off (``COSIM_NATIVE_TIMING=0`` or
     ``COSIM_FASTIO=0``), else None."""
@@ -144,17 +114,7 @@ class TimedWrites:
         clock = cpu.clock
         # The plans hold block costs: they go when a cost changes.
         clock.costs.on_change(self.forget_plans)
-        mmio = cpu.mmio
-        forget = mmio.forget_native_code
-
-        def forget_code() -> None:
-            if forget is not None:
-                forget()
-            self.forget_plans()
-
-        mmio.forget_native_code = forget_code
-        self._replay = _ReplayFlags(self._regions, mmio.native)
-        mmio.native = self._replay
+        cpu.mmio.on_code_change(self.forget_plans)
 
     def _region(self, page: int) -> TimedWriteRegion:
         region = self._regions.get(page)
@@ -185,7 +145,7 @@ class TimedWrites:
                 block_size=base + ClockState.block_size.offset,
                 plan=ctypes.cast(self._plan_callback, ctypes.c_void_p).value,
                 apply=ctypes.cast(callback, ctypes.c_void_p).value, page=page)
-            region.replay_pending = self._replay.replay_pending
+            mmio.add_replay_record(region)
             self._kept += [callback, region]
             self._regions[page] = region
         return region
