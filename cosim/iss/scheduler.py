@@ -53,6 +53,11 @@ class CycleScheduler:
         # The same completion as (C function address, its argument), for native code that
         # serves the scheduler's turns itself (cosim.iss.native_wake); None: none.
         self.native_complete: tuple[int, int] | None = None
+        # Native code that plans events of its own (a timer's compare served in C,
+        # cosim.sync.fastregs) sets ``adopt_flag``; ``adopt()`` puts them in the heap, with
+        # the sequences they drew, before the scheduler answers anything. None: no such code.
+        self.adopt_flag: Any = None
+        self.adopt: Callable[[], None] = lambda: None
 
     def schedule(
         self, cycle: int, action: Callable[[int], None], *, priority: int = 0, name: str = ""
@@ -96,6 +101,9 @@ class CycleScheduler:
     def head(self) -> tuple[int, int, int, ScheduledEvent] | None:
         """The earliest live event's ``(cycle, priority, sequence, event)``, or None (the
         native one not counted)."""
+        adopt = self.adopt_flag
+        if adopt is not None and adopt.value:
+            self.adopt()
         heap = self._heap
         while heap and heap[0][3].cancelled:
             heapq.heappop(heap)
@@ -126,6 +134,9 @@ class CycleScheduler:
         native = self.native_pending
         if native is not None and native.pending and self.prepare is not None:
             self.prepare()
+        adopt = self.adopt_flag
+        if adopt is not None and adopt.value:
+            self.adopt()
         heap = self._heap
         while heap and heap[0][3].cancelled:
             heapq.heappop(heap)
@@ -152,6 +163,9 @@ class CycleScheduler:
         native = self.native_pending
         if native is not None and native.pending and self.prepare is not None:
             self.prepare()
+        adopt = self.adopt_flag
+        if adopt is not None and adopt.value:
+            self.adopt()
         fired = 0
         heap = self._heap
         while True:
@@ -172,6 +186,9 @@ class CycleScheduler:
 
     def live_events(self) -> int:
         """How many scheduled events are not cancelled (the native one not counted)."""
+        adopt = self.adopt_flag
+        if adopt is not None and adopt.value:
+            self.adopt()
         return sum(not entry[3].cancelled for entry in self._heap)
 
     def clear(self) -> None:

@@ -22,6 +22,8 @@
 #define FR_SLOTS_PER_PAGE 4         /* 0x400-byte windows on a 4 KiB page */
 #define FR_TIMER_CNT 0x0Cu
 #define FR_TIMER_SR 0x10u
+#define FR_TIMER_CCR1 0x18u
+#define FR_NONE UINT64_MAX
 #define FR_UART_SR 0x04u
 #define FR_UART_CR 0x08u
 #define FR_UART_DR 0x00u
@@ -42,6 +44,15 @@ typedef struct {
     uint32_t count_ok;              /* the fields below are BasicTimer's own */
     uint32_t enabled, psc, arr, anchor_count;
     uint64_t anchor_cycle;
+    /* The compare alarm (CCR1 word writes), served while alarm_ok (Python's to set) */
+    uint32_t alarm_ok, cc1ie;
+    uint64_t overflow_cycle;        /* the next overflow event's cycle; FR_NONE: none */
+    uint32_t ccr1, match_new;       /* the last CCR1 written here; not yet adopted */
+    uint32_t match_live, reserved;  /* that write scheduled a match at match_cycle */
+    uint64_t match_cycle, match_sequence;
+    uint64_t *sequence_counter;     /* the scheduler's: a match draws one as schedule() */
+    uint64_t *deadline;             /* the clock's deadline, lowered to a nearer match */
+    uint32_t *adopt_flag;           /* the scheduler's: set while a match waits adoption */
 } fr_timer;
 
 /* Mirrored by UartMirror in fastregs.py. */
@@ -126,6 +137,40 @@ static int uart_write_dr(fr_region *region, fr_uart *uart, uint64_t offset, uint
     return 1;
 }
 
+/* BasicTimer's CCR1 word write and _schedule_match at the write's exact cycle: 1 when
+   served. The match (or none) waits in the record for Python to adopt; the sequence is
+   drawn here, as the scheduler would draw it at the write. */
+static int timer_write_ccr1(fr_region *region, fr_timer *timer, uint64_t offset,
+                            uint32_t value)
+{
+    if (!timer->alarm_ok || !timer->count_ok || *region->replay_flag)
+        return 0;
+    int64_t located = region->locate(region->cpu, (uint32_t)(region->page + offset), 1, value);
+    if (located < 0 || (uint64_t)located < timer->anchor_cycle)
+        return 0;
+    uint64_t now = (uint64_t)located;
+    timer->ccr1 = value;
+    timer->match_new = 1;
+    timer->match_live = 0;
+    *timer->adopt_flag = 1;
+    uint64_t target = value, top = timer->arr;
+    if (!timer->cc1ie || target == 0 || !timer->enabled || target > top)
+        return 1;
+    uint64_t prescale = (uint64_t)timer->psc + 1u, period = top + 1u;
+    uint64_t elapsed = now - timer->anchor_cycle;
+    uint64_t count = ((uint64_t)timer->anchor_count + elapsed / prescale) % period;
+    uint64_t counts = (target + period - count) % period;
+    uint64_t cycle = now - elapsed % prescale + (counts ? counts : period) * prescale;
+    if (cycle >= timer->overflow_cycle)
+        return 1;  /* planned at that overflow */
+    timer->match_live = 1;
+    timer->match_cycle = cycle;
+    timer->match_sequence = (*timer->sequence_counter)++;
+    if (cycle < *timer->deadline)
+        *timer->deadline = cycle;  /* MmioAccesses._stop_for_new_events */
+    return 1;
+}
+
 void fr_mmio_write(void *uc, uint64_t offset, unsigned size, uint64_t value, void *user)
 {
     fr_region *region = user;
@@ -134,6 +179,11 @@ void fr_mmio_write(void *uc, uint64_t offset, unsigned size, uint64_t value, voi
     fr_uart *uart = region->uarts[slot];
     if (timer != NULL && size == 4 && (offset & 0x3FFu) == FR_TIMER_SR) {
         timer->pending_clear |= (uint32_t)value;
+        region->native_accesses++;
+        return;
+    }
+    if (timer != NULL && size == 4 && (offset & 0x3FFu) == FR_TIMER_CCR1 &&
+        timer_write_ccr1(region, timer, offset, (uint32_t)value)) {
         region->native_accesses++;
         return;
     }

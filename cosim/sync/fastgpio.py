@@ -135,7 +135,7 @@ class FastGpio:
             if registers_library is not None:
                 self.registers = FastRegisters(registers_library, ctypes.addressof(state),
                                                address_of(library.fg_cycle_of_access),
-                                               state.replay_flag)
+                                               state.replay_flag, cpu)
 
     def __del__(self) -> None:
         for port in self.ports:
@@ -144,10 +144,14 @@ class FastGpio:
         self._lib.fg_cpu_free(ctypes.addressof(self.state))
 
     def flush(self) -> None:
-        """Fold in everything the native path logged: the commits, the pin changes."""
+        """Fold in everything the native paths logged: the commits, the pin changes, the
+        timers' SR clears and CCR1 writes."""
         self._runner.flush_native()
         for port in self.ports:
             port.flush_native()
+        if self.registers is not None:
+            for timer in self.registers.timers:
+                timer.flush_native()
 
     def serve(self, device: Any) -> None:
         """Serve ``device``'s output writes natively when it is a GPIO port (a basic

@@ -12,6 +12,14 @@ do (so the native wake serves these timers' overflows too). Serial output reads 
 UART's SR and CR in every interrupt: the :class:`~cosim.iss.peripherals.uart.Uart` keeps
 them in the record as it changes them. ``COSIM_FASTREGS=0`` leaves every access to
 Python, the reference.
+
+A timer's CCR1 word write (every delay()'s alarm) is served in C too, with
+``BasicTimer._schedule_match``'s arithmetic at the write's exact cycle: the match it plans,
+with its sequence number drawn from the scheduler's counter as ``schedule`` would draw it,
+waits in the record, and the scheduler has the timer adopt it (a Python event drawn
+earlier) before it answers any question; a nearer match lowers the running deadline, as
+``MmioAccesses`` does after a Python write. ``COSIM_NATIVE_ALARM=0`` leaves those writes
+to Python.
 """
 
 from __future__ import annotations
@@ -27,6 +35,7 @@ from cosim.iss.unicorn_calls import native_helper
 from cosim.switches import switch_on
 
 ENV_VAR = "COSIM_FASTREGS"
+ALARM_ENV_VAR = "COSIM_NATIVE_ALARM"  # "0": CCR1 writes in Python
 SLOTS_PER_PAGE = 4
 UART_LOG = 32  # as _fastregs.c's FR_UART_LOG
 PAGE_BYTES = 4096
@@ -40,6 +49,10 @@ class TimerMirror(ctypes.Structure):
     _fields_ = (
         ("pending_clear", _u32), ("count_ok", _u32), ("enabled", _u32), ("psc", _u32),
         ("arr", _u32), ("anchor_count", _u32), ("anchor_cycle", _u64),
+        ("alarm_ok", _u32), ("cc1ie", _u32), ("overflow_cycle", _u64),
+        ("ccr1", _u32), ("match_new", _u32), ("match_live", _u32), ("reserved", _u32),
+        ("match_cycle", _u64), ("match_sequence", _u64),
+        ("sequence_counter", _ptr), ("deadline", _ptr), ("adopt_flag", _ptr),
     )
 
 
@@ -67,6 +80,11 @@ def fastregs_enabled() -> bool:
     return switch_on(ENV_VAR)
 
 
+def alarm_enabled() -> bool:
+    """``COSIM_NATIVE_ALARM``: on unless "0", "off", "no" or "false"."""
+    return switch_on(ALARM_ENV_VAR)
+
+
 def fastregs_library() -> ctypes.CDLL | None:
     """The built _fastregs library (its layouts checked), or None: not built."""
     library = native_helper(Path(__file__).resolve().parent, "_fastregs")
@@ -85,16 +103,44 @@ class FastRegisters:
     """The timers and UARTs served natively on one CPU: ``cpu_record`` and ``locate`` are the
     address of the locator's CPU record and of its C function
     (``int64_t locate(record, address, is_write, value)``: the access's cycle or -1),
-    ``replay_flag`` the address of the flag a pending replay sets."""
+    ``replay_flag`` the address of the flag a pending replay sets; ``cpu``, when given,
+    the CPU whose timers' CCR1 writes C may serve (its scheduler adopts the matches)."""
 
     def __init__(self, library: ctypes.CDLL, cpu_record: int, locate: int,
-                 replay_flag: int) -> None:
+                 replay_flag: int, cpu: Any = None) -> None:
         self._lib = library
         self._cpu_record, self._locate, self._replay_flag = cpu_record, locate, replay_flag
         self._regions: dict[int, RegisterRegion] = {}
         self._kept: list[Any] = []
         self.timers: list[BasicTimer] = []
         self.uarts: list[Uart] = []
+        self._alarms: list[BasicTimer] = []
+        self._adopt_flag: ctypes.c_uint32 | None = None
+        self._cpu: Any = cpu if cpu is not None and alarm_enabled() else None
+
+    def _serve_alarm(self, timer: BasicTimer, record: TimerMirror) -> None:
+        cpu = self._cpu
+        scheduler = cpu.scheduler
+        if self._adopt_flag is None:
+            if scheduler.adopt_flag is not None:
+                return  # another native path's events there: its CCR1 stays in Python
+            self._adopt_flag = scheduler.adopt_flag = ctypes.c_uint32(0)
+            scheduler.adopt = self._adopt
+        clock_state = cpu.clock.state
+        record.sequence_counter = ctypes.addressof(scheduler.sequence_counter)
+        record.deadline = ctypes.addressof(clock_state) + \
+            type(clock_state).deadline_cycles.offset
+        record.adopt_flag = ctypes.addressof(self._adopt_flag)
+        self._kept += [clock_state, scheduler.sequence_counter]
+        timer.serve_alarm(record)
+        self._alarms.append(timer)
+
+    def _adopt(self) -> None:
+        flag = self._adopt_flag
+        assert flag is not None
+        flag.value = 0
+        for timer in self._alarms:
+            timer.adopt_native_match()
 
     def serve(self, device: Any) -> bool:
         """Serve ``device``'s CNT reads and SR clears, when it is a basic timer no other
@@ -107,6 +153,8 @@ class FastRegisters:
             device.native = device.counter_mirror = timer
             device.mirror_count()
             self.timers.append(device)
+            if self._cpu is not None:
+                self._serve_alarm(device, timer)
             return True
         if isinstance(device, Uart) and device.mirror is None:
             uart = UartMirror()

@@ -28,6 +28,11 @@ CNT reads can be served natively too (:mod:`cosim.sync.fasttimer` sets
 writes there at every change (:meth:`mirror_count`); while the native wake holds the
 overflows it moves the anchor itself, so the mirror is marked stale until it hands them
 back.
+
+CCR1 word writes can be served natively too (:mod:`cosim.sync.fastregs`, with ``alarm``
+set): C plans the match as :meth:`_schedule_match` does, from the mirror, DIER.CC1IE and
+the next overflow's cycle, which :meth:`_mirror_alarm` writes there at every change, and
+the scheduler has the timer adopt it (:meth:`adopt_native_match`) before it answers.
 """
 
 from __future__ import annotations
@@ -45,6 +50,7 @@ HEADER_BITS = [("CR_EN", 1), ("SR_UIF", SR_UIF), ("SR_CC1IF", SR_CC1IF),
                ("DIER_UIE", DIER_UIE), ("DIER_CC1IE", DIER_CC1IE)]
 _COUNTING_REGISTERS = (CR, PSC, ARR, CNT)
 _COUNTER_MASK = 0xFFFFFFFF
+_NONE = 2**64 - 1  # no overflow planned, for the native alarm
 
 
 class BasicTimer(RegisterDevice):
@@ -63,6 +69,7 @@ class BasicTimer(RegisterDevice):
         self.native: Any = None  # a FastIoW1c while the native path serves SR clears
         self.wake: Any = None  # a WakeTimerRecord while the native wake serves overflows
         self.counter_mirror: Any = None  # a TimerMirror while CNT reads are served natively
+        self.alarm: Any = None  # the same TimerMirror while CCR1 writes are served natively
         self._withdrawn_head = False  # the wake's overflow left the heap (it may return)
         # Event names formatted once, not at every overflow.
         self._update_name, self._compare_name = f"{name} update", f"{name} compare"
@@ -76,7 +83,11 @@ class BasicTimer(RegisterDevice):
         return self._updates
 
     def flush_native(self) -> None:
-        """Apply what the native paths did: the wake's overflows, then the SR clears."""
+        """Apply what the native paths did: the CCR1 write's match, the wake's overflows,
+        then the SR clears."""
+        alarm = self.alarm
+        if alarm is not None and alarm.match_new:
+            self.adopt_native_match()
         record = self.wake
         if record is not None:
             self._pull_wake(record)
@@ -86,6 +97,39 @@ class BasicTimer(RegisterDevice):
             native.pending_clear = 0
             if record is not None:
                 record.sr = self.bank.values[SR]
+
+    # --- the native alarm ---------------------------------------------------------
+
+    def serve_alarm(self, record: Any) -> None:
+        """Let C serve CCR1 word writes through ``record`` (a ``TimerMirror``)."""
+        self.alarm = record
+        record.match_new = 0
+        self._mirror_alarm()
+
+    def adopt_native_match(self) -> None:
+        """Take in the last CCR1 write C served: the value, and the match it planned as
+        :meth:`_schedule_match` would have (its sequence drawn at the write)."""
+        record = self.alarm
+        if record is None or not record.match_new:
+            return
+        record.match_new = 0
+        match = self._match
+        if match is not None:
+            match.cancel()
+            self._match = None
+        self.bank.values[CCR1] = record.ccr1
+        if record.match_live:
+            self._match = self._scheduler.schedule_drawn(
+                record.match_cycle, record.match_sequence, self._on_match, self._compare_name)
+
+    def _mirror_alarm(self) -> None:
+        record = self.alarm
+        if record is None:
+            return
+        overflow = self._overflow
+        record.overflow_cycle = _NONE if overflow is None else overflow.cycle
+        record.cc1ie = self.bank.values[DIER] & DIER_CC1IE
+        record.alarm_ok = int(self.wake is None)
 
     # --- the native wake ------------------------------------------------------------
 
@@ -129,6 +173,7 @@ class BasicTimer(RegisterDevice):
         self.wake = record
         if self.counter_mirror is not None:
             self.counter_mirror.count_ok = 0  # the wake moves the anchor now
+        self._mirror_alarm()
         return True
 
     def take_back_from_wake(self) -> None:
@@ -148,6 +193,7 @@ class BasicTimer(RegisterDevice):
             self._overflow = self._scheduler.schedule_drawn(
                 record.next_cycle, record.next_sequence, self._on_overflow, self._update_name)
         self.mirror_count()
+        self._mirror_alarm()
 
     def mirror_count(self) -> None:
         """Write the counter's anchor, PSC, ARR and CR.EN to the native CNT reads' mirror
@@ -217,6 +263,9 @@ class BasicTimer(RegisterDevice):
         self._updates.clear()
         self.matches.clear()
         self.mirror_count()
+        if self.alarm is not None:
+            self.alarm.match_new = 0  # (its match went with the rest)
+            self._mirror_alarm()
 
     @property
     def enabled(self) -> bool:
@@ -242,8 +291,9 @@ class BasicTimer(RegisterDevice):
         offset = address - self.base
         if offset == CCR1 and size_bytes == 4 and self.wake is None:
             # Every delay() arms the alarm: the bank's word write and flush_native inline.
-            native = self.native
-            if native is not None and native.pending_clear:
+            native, alarm = self.native, self.alarm
+            if (native is not None and native.pending_clear) or \
+                    (alarm is not None and alarm.match_new):
                 self.flush_native()
             self.bank.values[CCR1] = value & _COUNTER_MASK
             self._schedule_match(now_cycles)
@@ -254,6 +304,7 @@ class BasicTimer(RegisterDevice):
             super().write(address, size_bytes, value, now_cycles)
             if offset in (DIER, CCR1):
                 self._schedule_match(now_cycles)
+                self._mirror_alarm()
             return
         was_enabled = self.enabled
         count = self.count_at(now_cycles)
@@ -268,6 +319,7 @@ class BasicTimer(RegisterDevice):
         self.mirror_count()
         self._schedule()
         self._schedule_match(now_cycles)
+        self._mirror_alarm()
 
     def _schedule(self) -> None:
         if self._overflow is not None:
@@ -307,6 +359,8 @@ class BasicTimer(RegisterDevice):
                 self._on_match(cycle)     # the counter changes to 0 right here
             else:
                 self._schedule_match(cycle)
+        if self.alarm is not None:
+            self._mirror_alarm()
 
     def next_match_cycle(self, now_cycles: int) -> int | None:
         """The first cycle after ``now_cycles`` at which the counter changes to CCR1, or
