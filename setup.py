@@ -68,6 +68,12 @@ setup(
             optional=True,  # without a compiler the timers' registers stay in Python
         ),
         Extension(
+            "cosim.sync._sampletick",
+            sources=["cosim/sync/_sampletick.c"],
+            extra_compile_args=["-O2", "-std=c99"],
+            optional=True,  # without a compiler the native wake leaves samples to Python
+        ),
+        Extension(
             "cosim.sync._fastgpio",
             sources=["cosim/sync/_fastgpio.c"],
             # included: the same DOPRI5 code, and the access locator

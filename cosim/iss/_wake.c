@@ -46,7 +46,36 @@ typedef void (*complete_fn)(void *state);
 #define LOG_ROOM 4  /* log items a step needs: an entry, its return, slack */
 
 enum { WAKE_ASLEEP = 1, WAKE_RAN = 2 };
-enum { NATIVE_NONE = -1, NATIVE_DUE = -2 };  /* else a timer's index */
+enum { NATIVE_NONE = -1, NATIVE_DUE = -2 };  /* else a timer's index, or a source's */
+
+/* --- Other modules' native events (sources) -----------------------------------------
+   A module that keeps an event of its own in C (cosim/sync/_fastregs.c's timer compare,
+   cosim/sync/_sampletick.c's trace samples) hands it to the wake through one record:
+   where its next event's cycle and sequence are (WAKE_NONE: none), the function that
+   fires it in its turn, the sequences the module draws while code runs (they are not
+   Python's), whether the module still lends it (Python may take it back) and the
+   exception it pends. A quiet source wakes no core: it fires in the turn of the event
+   that does. Sources are numbered after the timers: SOURCE_INDEX + k. */
+#define WAKE_MAX_SOURCES 4
+#define SOURCE_INDEX 16
+/* fire's result: the exception it pended, or one of these */
+enum { SOURCE_NOTHING = -1, SOURCE_NOT_FIRED = -2, SOURCE_FIRED_STOP = -3 };
+typedef int32_t (*source_fire_fn)(void *record, uint64_t cycle, uint64_t *sequence_counter);
+
+/* Mirrored field for field by WakeSourceRecord in native_wake.py. */
+typedef struct {
+    void *record;
+    source_fire_fn fire;
+    uint64_t *cycle, *sequence;
+    uint64_t *draws;
+    uint32_t *owned;
+    uint32_t quiet;
+    int32_t irq;               /* the exception a fire may pend, -1: none */
+    uint32_t enabled;          /* as a timer's */
+    int32_t group;
+    uint32_t handler;
+    uint32_t reserved;
+} wake_source;
 
 /* Mirrored field for field by WakeTimerRecord in native_wake.py. */
 typedef struct {
@@ -104,10 +133,13 @@ typedef struct {
     uint64_t wakes;            /* interrupts taken here */
     uint32_t frame_out;
     uint32_t fold;             /* nothing observes exceptions: a step's log may be folded */
+    uint32_t source_count, source_reserved;
+    wake_source sources[WAKE_MAX_SOURCES];
 } wake_state;
 
 uint64_t wake_sizeof_state(void) { return sizeof(wake_state); }
 uint64_t wake_sizeof_timer(void) { return sizeof(wake_timer); }
+uint64_t wake_sizeof_source(void) { return sizeof(wake_source); }
 
 /* (c1, p1, s1) before (c2, p2, s2): the scheduler's order. */
 static int before(uint64_t c1, int64_t p1, uint64_t s1, uint64_t c2, int64_t p2, uint64_t s2)
@@ -137,6 +169,15 @@ static int earliest_native(const wake_state *w, uint64_t *cycle, uint64_t *seque
             found = (int)k;
         }
     }
+    for (uint32_t k = 0; k < w->source_count; k++) {
+        const wake_source *s = &w->sources[k];
+        if (*s->cycle != WAKE_NONE &&
+            (found == NATIVE_NONE || before(*s->cycle, 0, *s->sequence, c, 0, q))) {
+            c = *s->cycle;
+            q = *s->sequence;
+            found = SOURCE_INDEX + (int)k;
+        }
+    }
     *cycle = c;
     *sequence = q;
     return found;
@@ -154,7 +195,36 @@ static int state_ok(const wake_state *w)
     for (uint32_t k = 0; k < w->timer_count; k++)
         if (!w->timers[k].owned || w->timers[k].log_len == w->timers[k].log_cap)
             return 0;
+    for (uint32_t k = 0; k < w->source_count; k++)
+        if (!*w->sources[k].owned)
+            return 0;
     return 1;
+}
+
+/* Fire source k's event in its turn: 1 to go on, 0 to return to Python (unfired, or
+   fired and asking for Python). */
+static int fire_source(wake_state *w, uint32_t k)
+{
+    wake_source *s = &w->sources[k];
+    uint32_t n = 0;
+    while (n < w->pended_count && w->pended[n] != (uint32_t)s->irq)
+        n++;
+    if (s->irq >= 0 && n == w->pended_count && n == WAKE_MAX_TIMERS)
+        return 0;  /* no room to note its pend: Python fires it */
+    int32_t result = s->fire(s->record, *s->cycle, w->sequence_counter);
+    if (result == SOURCE_NOT_FIRED || result == SOURCE_FIRED_STOP)
+        return 0;
+    if (result >= 0 && n == w->pended_count)
+        w->pended[w->pended_count++] = (uint32_t)result;
+    return 1;
+}
+
+static uint64_t source_draws(const wake_state *w)
+{
+    uint64_t draws = 0;
+    for (uint32_t k = 0; k < w->source_count; k++)
+        draws += *w->sources[k].draws;
+    return draws;
 }
 
 /* BasicTimer._on_overflow for an owned timer at its event's cycle. */
@@ -190,11 +260,23 @@ static int take(wake_state *w, uint32_t *handler)
     for (uint32_t k = 0; k < w->timer_count; k++)
         if (w->timers[k].irq == (int32_t)w->pended[0])
             t = &w->timers[k];
-    if (t == NULL || !t->enabled)
+    uint32_t found = t != NULL, enabled = 0, handler_address = 0;
+    int32_t group = 0;
+    if (t != NULL) {
+        enabled = t->enabled, group = t->group, handler_address = t->handler;
+    } else {  /* a source's exception */
+        for (uint32_t k = 0; k < w->source_count; k++)
+            if (w->sources[k].irq == (int32_t)w->pended[0]) {
+                const wake_source *s = &w->sources[k];
+                enabled = s->enabled, group = s->group, handler_address = s->handler;
+                found = 1;
+            }
+    }
+    if (!found || !enabled)
         return 0;
     uint32_t number = w->pended[0];
-    if (w->fr_take(w->uc, w->frame_config, t->group, THREAD_PRIORITY, w->priority_mask,
-                   w->prigroup, number, 0, w->sleep_pc, t->handler, w->stkalign,
+    if (w->fr_take(w->uc, w->frame_config, group, THREAD_PRIORITY, w->priority_mask,
+                   w->prigroup, number, 0, w->sleep_pc, handler_address, w->stkalign,
                    &w->frame_out) != 0)
         return 0;  /* masked (Python's wake test), or a stacking fault Python reports */
     fast_return *f = w->fr;
@@ -205,7 +287,7 @@ static int take(wake_state *w, uint32_t *handler)
     *w->cycles += f->entry_cycles;
     w->pended_count = 0;
     w->wakes++;
-    *handler = t->handler & ~1u;
+    *handler = handler_address & ~1u;
     return 1;
 }
 
@@ -230,7 +312,10 @@ static int sleep_until_taken(wake_state *w, uint32_t *handler)
                 break;
             if (next == NATIVE_DUE)
                 w->complete_due(w->due_state);
-            else if (w->timers[next].log_len == w->timers[next].log_cap)
+            else if (next >= SOURCE_INDEX) {
+                if (!fire_source(w, (uint32_t)(next - SOURCE_INDEX)))
+                    return 0;
+            } else if (w->timers[next].log_len == w->timers[next].log_cap)
                 return 0;
             else
                 fire_timer(w, &w->timers[next]);
@@ -243,6 +328,9 @@ static int sleep_until_taken(wake_state *w, uint32_t *handler)
         for (uint32_t k = 0; k < w->timer_count; k++)
             if (w->timers[k].next_cycle < target)
                 target = w->timers[k].next_cycle;
+        for (uint32_t k = 0; k < w->source_count; k++)
+            if (!w->sources[k].quiet && *w->sources[k].cycle < target)
+                target = *w->sources[k].cycle;
         if (target == WAKE_NONE || w->head_cycle <= target ||
             (w->until_cycles != WAKE_NONE && target >= w->until_cycles))
             return 0;  /* Python sleeps to it */
@@ -276,7 +364,7 @@ static int run_to_wfi(wake_state *w, uint32_t pc)
     if (w->until_cycles < target)
         target = w->until_cycles;
     *w->deadline = target;
-    uint64_t sequence = *w->sequence_counter;
+    uint64_t sequence = *w->sequence_counter, lent_draws = source_draws(w);
     uint64_t due = w->due_cycle != NULL ? *w->due_cycle : WAKE_NONE;
     w->run_pc = pc;
     w->run_target = target;
@@ -289,7 +377,7 @@ static int run_to_wfi(wake_state *w, uint32_t pc)
         return 0;
     /* Nobody scheduled or handed an event over: the one draw allowed is a conversion
        start of the native path ending in C (an event it keeps itself). */
-    uint64_t drawn = *w->sequence_counter - sequence;
+    uint64_t drawn = *w->sequence_counter - sequence - (source_draws(w) - lent_draws);
     uint64_t due_now = w->due_cycle != NULL ? *w->due_cycle : WAKE_NONE;
     if (due != WAKE_NONE ? (due_now != due || drawn != 0)
                          : (drawn != 0 && (drawn != 1 || due_now == WAKE_NONE ||

@@ -16,6 +16,12 @@ the translated code counts, and the wake leaves a run whose last branch's penalt
 still to be settled to Python. An exception observer (the ``irq.*``
 trace) is told of the wake's entries, and of the returns, at their cycles when Python
 replays the exception log: the wake returns to Python each time the log fills.
+
+Other modules' native events join through :attr:`NativeWake.sources` (a timer's compare
+match planned in C, the trace's periodic samples): each source says which scheduled event
+it can serve (``serves(event)``), lends it for a call (``hand_over(record)`` fills a
+:class:`WakeSourceRecord` and withdraws the event; False: not now) and takes it back
+(``take_back()``, folding in what C did).
 """
 
 from __future__ import annotations
@@ -35,6 +41,7 @@ from cosim.switches import switch_on
 
 WAKE_ENV_VAR = "COSIM_NATIVE_WAKE"  # "0": every wake in Python
 MAX_TIMERS = 4  # as _wake.c's WAKE_MAX_TIMERS
+MAX_SOURCES = 4  # as _wake.c's WAKE_MAX_SOURCES
 LOG_CYCLES = 4096  # overflows a timer logs before the wake returns for Python to fold them
 # A call that serves fewer wakes than this costs more than it saves (every run needed
 # Python: a plant traced at every sync, a peripheral on the Python path): the next
@@ -55,6 +62,17 @@ class WakeTimerRecord(ctypes.Structure):
         ("anchor_cycle", _U64), ("overflowed", ctypes.c_uint32), ("reserved", ctypes.c_uint32),
         ("pending_clear", ctypes.c_void_p), ("log_cycles", ctypes.POINTER(_U64)),
         ("log_len", _U64), ("log_cap", _U64),
+    )
+
+
+class WakeSourceRecord(ctypes.Structure):
+    """``wake_source`` of _wake.c: another module's native event, lent for one call."""
+
+    _fields_ = (
+        ("record", ctypes.c_void_p), ("fire", ctypes.c_void_p), ("cycle", ctypes.c_void_p),
+        ("sequence", ctypes.c_void_p), ("draws", ctypes.c_void_p), ("owned", ctypes.c_void_p),
+        ("quiet", ctypes.c_uint32), ("irq", ctypes.c_int32), ("enabled", ctypes.c_uint32),
+        ("group", ctypes.c_int32), ("handler", ctypes.c_uint32), ("reserved", ctypes.c_uint32),
     )
 
 
@@ -83,6 +101,8 @@ class WakeState(ctypes.Structure):
         ("pended", ctypes.c_uint32 * MAX_TIMERS),
         ("run_target", _U64), ("sleep_cycles", _U64), ("wakes", _U64),
         ("frame_out", ctypes.c_uint32), ("fold", ctypes.c_uint32),
+        ("source_count", ctypes.c_uint32), ("source_reserved", ctypes.c_uint32),
+        ("sources", WakeSourceRecord * MAX_SOURCES),
     )
 
 
@@ -96,8 +116,10 @@ def _wake_library() -> ctypes.CDLL | None:
     if library is not None:
         library.wake_sizeof_state.restype = ctypes.c_uint64
         library.wake_sizeof_timer.restype = ctypes.c_uint64
+        library.wake_sizeof_source.restype = ctypes.c_uint64
         if (library.wake_sizeof_state() != ctypes.sizeof(WakeState) or
-                library.wake_sizeof_timer() != ctypes.sizeof(WakeTimerRecord)):
+                library.wake_sizeof_timer() != ctypes.sizeof(WakeTimerRecord) or
+                library.wake_sizeof_source() != ctypes.sizeof(WakeSourceRecord)):
             raise RuntimeError("_wake.c and native_wake.py disagree on the layout")
     return library
 
@@ -137,6 +159,8 @@ class NativeWake:
         self._logs: list[Any] = []  # one per timer slot, made at its first hand-over
         self._timers: list[BasicTimer] | None = None  # found at the first sleep
         self._served: list[BasicTimer] = []
+        self.sources: list[Any] = []  # other modules' native events (see the module)
+        self._lent: list[Any] = []
         self._backoff = 0  # sleeps left to serve in Python (see BACKOFF_SLEEPS)
         self._kept = (clock_state, cpu.scheduler.sequence_counter, fast_return)
 
@@ -168,15 +192,16 @@ class NativeWake:
         if self._backoff:
             self._backoff -= 1
             return False
-        timers = self._candidates()
-        if not timers:
+        timers, sources = self._candidates(), self.sources
+        if not timers and not sources:
             return False
         cpu = self._cpu
         head = cpu.scheduler.head()
         if head is None:
             return False
         if not any(head[3] is timer.overflow_event and timer.wake_capable()
-                   for timer in timers):
+                   for timer in timers) and \
+                not any(source.serves(head[3]) for source in sources):
             return False
         if until_cycles is not None and head[0] >= until_cycles:
             return False
@@ -262,6 +287,19 @@ class NativeWake:
             served.append(timer)
         state.timer_count = len(served)
         self._served = served
+        lent: list[Any] = []
+        for source in self.sources[:MAX_SOURCES]:
+            record = state.sources[len(lent)]
+            if not source.hand_over(record):
+                continue
+            number = record.irq
+            if number >= 0:
+                record.enabled = int(exceptions.is_enabled(number))
+                record.group = exceptions.group_priority(exceptions.priority(number))
+                record.handler = engine.vector(number)
+            lent.append(source)
+        state.source_count = len(lent)
+        self._lent = lent
         head = cpu.scheduler.head()
         if head is None:
             state.head_cycle, state.head_priority, state.head_sequence = _NONE, 0, _NONE
@@ -282,6 +320,10 @@ class NativeWake:
         for timer in self._served:
             timer.take_back_from_wake()
         self._served = []
+        lent, self._lent = self._lent, []
+        self.state.source_count = 0
+        for source in lent:
+            source.take_back()
 
 
 def native_wake_for(cpu: Any) -> NativeWake | None:

@@ -24,6 +24,9 @@
 #define FR_TIMER_SR 0x10u
 #define FR_TIMER_CCR1 0x18u
 #define FR_NONE UINT64_MAX
+#define FR_TIMER_CC1IF 0x2u
+#define FR_SOURCE_NOTHING (-1)      /* _wake.c's source results */
+#define FR_SOURCE_NOT_FIRED (-2)
 #define FR_UART_SR 0x04u
 #define FR_UART_CR 0x08u
 #define FR_UART_DR 0x00u
@@ -31,6 +34,9 @@
 #define FR_UART_TE 0x1u
 #define FR_UART_TXE 0x1u
 #define FR_UART_TC 0x2u
+#define FR_UART_TXEIE 0x4u
+#define FR_UART_TCIE 0x8u
+#define FR_UART_TX_LOG 256
 
 typedef uint64_t (*fr_py_read_fn)(void *uc, uint64_t offset, unsigned size, void *user);
 typedef void (*fr_py_write_fn)(void *uc, uint64_t offset, unsigned size, uint64_t value,
@@ -53,6 +59,14 @@ typedef struct {
     uint64_t *sequence_counter;     /* the scheduler's: a match draws one as schedule() */
     uint64_t *deadline;             /* the clock's deadline, lowered to a nearer match */
     uint32_t *adopt_flag;           /* the scheduler's: set while a match waits adoption */
+    /* Lent to the native wake (a source of cosim/iss/_wake.c): it fires the match */
+    uint32_t wake_held, sr;         /* SR lives here while held */
+    int32_t wake_irq;               /* the exception a match pends, -1: none */
+    uint32_t reserved2;
+    uint64_t wake_cycle;            /* match_cycle while a match is live, else FR_NONE */
+    uint64_t draws;                 /* sequences the CCR1 writes drew */
+    uint64_t *match_log;            /* the matches' cycles (BasicTimer.matches) */
+    uint64_t match_log_len, match_log_cap;
 } fr_timer;
 
 /* Mirrored by UartMirror in fastregs.py. */
@@ -61,6 +75,16 @@ typedef struct {
     uint32_t shifter_busy, holding_full, holding, log_len;
     uint64_t log_cycles[FR_UART_LOG];   /* DR writes served here: (cycle, byte) */
     uint32_t log_bytes[FR_UART_LOG];
+    /* The transmit frame's end, lent to the native wake (a source of _wake.c) */
+    uint32_t wake_held, shifter;        /* the byte on the wire while shifter_busy */
+    int32_t wake_irq;                   /* the exception a TXE or TC pends, -1: none */
+    uint32_t reserved;
+    uint64_t tx_cycle, tx_sequence;     /* the frame's end event; FR_NONE: none */
+    uint64_t frame_cycles;              /* a frame at the present BRR */
+    uint64_t draws;                     /* (none while code runs) */
+    uint64_t tx_log_len;                /* frames completed here: (cycle, byte) */
+    uint64_t tx_log_cycles[FR_UART_TX_LOG];
+    uint32_t tx_log_bytes[FR_UART_TX_LOG];
 } fr_uart;
 
 /* Mirrored by RegisterRegion in fastregs.py. */
@@ -152,6 +176,7 @@ static int timer_write_ccr1(fr_region *region, fr_timer *timer, uint64_t offset,
     timer->ccr1 = value;
     timer->match_new = 1;
     timer->match_live = 0;
+    timer->wake_cycle = FR_NONE;
     *timer->adopt_flag = 1;
     uint64_t target = value, top = timer->arr;
     if (!timer->cc1ie || target == 0 || !timer->enabled || target > top)
@@ -164,11 +189,58 @@ static int timer_write_ccr1(fr_region *region, fr_timer *timer, uint64_t offset,
     if (cycle >= timer->overflow_cycle)
         return 1;  /* planned at that overflow */
     timer->match_live = 1;
-    timer->match_cycle = cycle;
+    timer->match_cycle = timer->wake_cycle = cycle;
     timer->match_sequence = (*timer->sequence_counter)++;
+    timer->draws++;
     if (cycle < *timer->deadline)
         *timer->deadline = cycle;  /* MmioAccesses._stop_for_new_events */
     return 1;
+}
+
+/* BasicTimer._on_match, for the native wake (a source's fire): the match logged, the
+   waiting SR clears applied, CC1IF set; the exception to pend, or -1. The match stays to
+   be adopted (none live), so Python's timer drops the one it lent. */
+int32_t fr_alarm_fire(void *record, uint64_t cycle, uint64_t *sequence_counter)
+{
+    fr_timer *timer = record;
+    (void)sequence_counter;
+    if (timer->match_log_len == timer->match_log_cap)
+        return FR_SOURCE_NOT_FIRED;
+    timer->match_log[timer->match_log_len++] = cycle;
+    timer->sr &= ~timer->pending_clear;
+    timer->pending_clear = 0;
+    timer->sr |= FR_TIMER_CC1IF;
+    timer->match_live = 0;
+    timer->wake_cycle = FR_NONE;
+    timer->match_new = 1;
+    return timer->wake_irq;
+}
+
+/* Uart._tx_done, for the native wake (a source's fire): the frame logged for Python's
+   sinks, the held byte started back to back (its end drawn as the scheduler would) with
+   TXE set, else TC set; the exception to pend (TXEIE, TCIE), or -1. */
+int32_t fr_uart_tx_fire(void *record, uint64_t cycle, uint64_t *sequence_counter)
+{
+    fr_uart *uart = record;
+    if (uart->tx_log_len == FR_UART_TX_LOG)
+        return FR_SOURCE_NOT_FIRED;
+    uart->tx_log_cycles[uart->tx_log_len] = cycle;
+    uart->tx_log_bytes[uart->tx_log_len++] = uart->shifter;
+    uint32_t enable;
+    if (uart->holding_full) {
+        uart->shifter = uart->holding;
+        uart->holding_full = 0;
+        uart->tx_cycle = cycle + uart->frame_cycles;
+        uart->tx_sequence = (*sequence_counter)++;
+        uart->sr |= FR_UART_TXE;
+        enable = uart->cr & FR_UART_TXEIE;
+    } else {
+        uart->shifter_busy = 0;
+        uart->tx_cycle = FR_NONE;
+        uart->sr |= FR_UART_TC;
+        enable = uart->cr & FR_UART_TCIE;
+    }
+    return enable ? uart->wake_irq : -1;
 }
 
 void fr_mmio_write(void *uc, uint64_t offset, unsigned size, uint64_t value, void *user)

@@ -20,6 +20,10 @@ waits in the record, and the scheduler has the timer adopt it (a Python event dr
 earlier) before it answers any question; a nearer match lowers the running deadline, as
 ``MmioAccesses`` does after a Python write. ``COSIM_NATIVE_ALARM=0`` leaves those writes
 to Python.
+
+The match itself can be fired by the native wake (:mod:`cosim.iss.native_wake`, one of its
+sources): :class:`AlarmSource` lends it, with SR, for a call, and C sets CC1IF and pends
+the interrupt as ``BasicTimer._on_match`` does (``COSIM_WAKE_ALARM=0``: Python fires it).
 """
 
 from __future__ import annotations
@@ -36,8 +40,12 @@ from cosim.switches import switch_on
 
 ENV_VAR = "COSIM_FASTREGS"
 ALARM_ENV_VAR = "COSIM_NATIVE_ALARM"  # "0": CCR1 writes in Python
+WAKE_ALARM_ENV_VAR = "COSIM_WAKE_ALARM"  # "0": the native wake leaves the match to Python
+MATCH_LOG = 4096  # matches the wake fires before it returns for Python to fold them
 SLOTS_PER_PAGE = 4
 UART_LOG = 32  # as _fastregs.c's FR_UART_LOG
+UART_TX_LOG = 256  # as _fastregs.c's FR_UART_TX_LOG
+WAKE_UART_ENV_VAR = "COSIM_WAKE_UART"  # "0": the native wake leaves frame ends to Python
 PAGE_BYTES = 4096
 _u32, _u64, _ptr = ctypes.c_uint32, ctypes.c_uint64, ctypes.c_void_p
 
@@ -53,6 +61,9 @@ class TimerMirror(ctypes.Structure):
         ("ccr1", _u32), ("match_new", _u32), ("match_live", _u32), ("reserved", _u32),
         ("match_cycle", _u64), ("match_sequence", _u64),
         ("sequence_counter", _ptr), ("deadline", _ptr), ("adopt_flag", _ptr),
+        ("wake_held", _u32), ("sr", _u32), ("wake_irq", ctypes.c_int32), ("reserved2", _u32),
+        ("wake_cycle", _u64), ("draws", _u64), ("match_log", ctypes.POINTER(_u64)),
+        ("match_log_len", _u64), ("match_log_cap", _u64),
     )
 
 
@@ -62,7 +73,11 @@ class UartMirror(ctypes.Structure):
 
     _fields_ = (("sr", _u32), ("cr", _u32), ("shifter_busy", _u32), ("holding_full", _u32),
                 ("holding", _u32), ("log_len", _u32), ("log_cycles", _u64 * UART_LOG),
-                ("log_bytes", _u32 * UART_LOG))
+                ("log_bytes", _u32 * UART_LOG),
+                ("wake_held", _u32), ("shifter", _u32), ("wake_irq", ctypes.c_int32),
+                ("reserved", _u32), ("tx_cycle", _u64), ("tx_sequence", _u64),
+                ("frame_cycles", _u64), ("draws", _u64), ("tx_log_len", _u64),
+                ("tx_log_cycles", _u64 * UART_TX_LOG), ("tx_log_bytes", _u32 * UART_TX_LOG))
 
 
 class RegisterRegion(ctypes.Structure):
@@ -83,6 +98,68 @@ def fastregs_enabled() -> bool:
 def alarm_enabled() -> bool:
     """``COSIM_NATIVE_ALARM``: on unless "0", "off", "no" or "false"."""
     return switch_on(ALARM_ENV_VAR)
+
+
+class AlarmSource:
+    """A timer's compare match, lent to the native wake (its ``sources``) while CCR1 is
+    served in C: the wake fires it with ``fr_alarm_fire``."""
+
+    def __init__(self, timer: BasicTimer, record: TimerMirror, fire: int) -> None:
+        self._timer, self._record, self._fire = timer, record, fire
+        self._log = (_u64 * MATCH_LOG)()
+        record.match_log = ctypes.cast(self._log, ctypes.POINTER(_u64))
+        record.match_log_cap = MATCH_LOG
+        base = ctypes.addressof(record)
+        self._addresses = tuple(base + getattr(TimerMirror, name).offset
+                                for name in ("wake_cycle", "match_sequence", "draws",
+                                             "wake_held"))
+
+    def serves(self, event: Any) -> bool:
+        """Whether ``event`` is the timer's match, which the wake can fire."""
+        return self._timer.match_event is event
+
+    def hand_over(self, source: Any) -> bool:
+        """Lend the match (if any) and SR to the wake, in ``source`` (a WakeSourceRecord)."""
+        irq = self._timer.lend_alarm()
+        if irq is None:
+            return False
+        source.record, source.fire = ctypes.addressof(self._record), self._fire
+        source.cycle, source.sequence, source.draws, source.owned = self._addresses
+        source.quiet, source.irq = 0, irq
+        return True
+
+    def take_back(self) -> None:
+        """Fold in the matches the wake fired, SR and the match it leaves."""
+        self._timer.take_alarm_back()
+
+
+class UartTxSource:
+    """A UART's transmit frame end, lent to the native wake (its ``sources``): the wake
+    completes frames with ``fr_uart_tx_fire`` and Python hands them to the sinks after."""
+
+    def __init__(self, uart: Uart, record: UartMirror, fire: int) -> None:
+        self._uart, self._record, self._fire = uart, record, fire
+        base = ctypes.addressof(record)
+        self._addresses = tuple(base + getattr(UartMirror, name).offset
+                                for name in ("tx_cycle", "tx_sequence", "draws", "wake_held"))
+
+    def serves(self, event: Any) -> bool:
+        """Whether ``event`` is the UART's frame end, which the wake can complete."""
+        return self._uart.tx_event is event
+
+    def hand_over(self, source: Any) -> bool:
+        """Lend the frame end to the wake, in ``source`` (a WakeSourceRecord)."""
+        irq = self._uart.lend_tx()
+        if irq is None:
+            return False
+        source.record, source.fire = ctypes.addressof(self._record), self._fire
+        source.cycle, source.sequence, source.draws, source.owned = self._addresses
+        source.quiet, source.irq = 0, irq
+        return True
+
+    def take_back(self) -> None:
+        """Hand the frames the wake completed to the sinks; the next frame end back."""
+        self._uart.take_tx_back()
 
 
 def fastregs_library() -> ctypes.CDLL | None:
@@ -116,7 +193,8 @@ class FastRegisters:
         self.uarts: list[Uart] = []
         self._alarms: list[BasicTimer] = []
         self._adopt_flag: ctypes.c_uint32 | None = None
-        self._cpu: Any = cpu if cpu is not None and alarm_enabled() else None
+        self._cpu: Any = cpu
+        self._alarm = cpu is not None and alarm_enabled()
 
     def _serve_alarm(self, timer: BasicTimer, record: TimerMirror) -> None:
         cpu = self._cpu
@@ -134,6 +212,11 @@ class FastRegisters:
         self._kept += [clock_state, scheduler.sequence_counter]
         timer.serve_alarm(record)
         self._alarms.append(timer)
+        wake, line = getattr(cpu, "wake", None), timer.irq_line
+        if wake is not None and switch_on(WAKE_ALARM_ENV_VAR) and \
+                (line is None or line.pend_exception == cpu.scs.state.pend):
+            fire = ctypes.cast(self._lib.fr_alarm_fire, ctypes.c_void_p).value or 0
+            wake.sources.append(AlarmSource(timer, record, fire))
 
     def _adopt(self) -> None:
         flag = self._adopt_flag
@@ -153,7 +236,7 @@ class FastRegisters:
             device.native = device.counter_mirror = timer
             device.mirror_count()
             self.timers.append(device)
-            if self._cpu is not None:
+            if self._alarm:
                 self._serve_alarm(device, timer)
             return True
         if isinstance(device, Uart) and device.mirror is None:
@@ -163,6 +246,12 @@ class FastRegisters:
             self._kept.append(uart)
             device.mirror_registers(uart)
             self.uarts.append(device)
+            cpu = self._cpu
+            wake, line = getattr(cpu, "wake", None), device.irq_line
+            if wake is not None and switch_on(WAKE_UART_ENV_VAR) and \
+                    (line is None or line.pend_exception == cpu.scs.state.pend):
+                fire = ctypes.cast(self._lib.fr_uart_tx_fire, ctypes.c_void_p).value or 0
+                wake.sources.append(UartTxSource(device, uart, fire))
             return True
         return False
 

@@ -21,13 +21,46 @@ Limit: a caller that drives the CPU itself (``Cpu.run`` without ``Simulation.run
 changes guest memory in between, while the core sleeps across skipped ticks, would see
 the new value at those ticks; ``Simulation.run`` catches up at its end, before any such
 change.
+
+With the native wake (:mod:`cosim.iss.native_wake`) the ticks can be its events too: a
+:class:`SampleSource` lends the sampler's event to it for a call, and ``_sampletick.c``
+fires each tick the wake reaches with the core asleep, recording the sample through
+:meth:`Recorder.sample` and planning the next tick as :meth:`PeriodicSampler._fire` does
+(``COSIM_WAKE_SAMPLES=0``: the wake returns to Python at each sample event).
 """
 
 from __future__ import annotations
 
+import ctypes
+from pathlib import Path
+from typing import Any
+
 from cosim.iss.cpu import Cpu
 from cosim.iss.scheduler import ScheduledEvent
+from cosim.iss.unicorn_calls import native_helper
+from cosim.switches import switch_on
 from cosim.sync.recording import Recorder
+
+WAKE_SAMPLES_ENV_VAR = "COSIM_WAKE_SAMPLES"  # "0": no samples in the native wake
+_u64 = ctypes.c_uint64
+_SAMPLE = ctypes.CFUNCTYPE(ctypes.c_int32, ctypes.c_uint64)
+
+
+class SampleTickRecord(ctypes.Structure):
+    """``st_sampler`` of _sampletick.c."""
+
+    _fields_ = (("next_cycle", _u64), ("next_sequence", _u64), ("period_cycles", _u64),
+                ("draws", _u64), ("owned", ctypes.c_uint32), ("failed", ctypes.c_uint32),
+                ("sample", ctypes.c_void_p))
+
+
+def _sampletick_library() -> ctypes.CDLL | None:
+    library = native_helper(Path(__file__).resolve().parent, "_sampletick")
+    if library is not None:
+        library.st_sizeof_sampler.restype = ctypes.c_uint64
+        if library.st_sizeof_sampler() != ctypes.sizeof(SampleTickRecord):
+            raise RuntimeError("_sampletick.c and SampleTickRecord disagree on the layout")
+    return library
 
 
 class PeriodicSampler:
@@ -46,6 +79,11 @@ class PeriodicSampler:
         # Skipped ticks still to record: range(held_from, held_until, period), or none.
         self._held_from: int | None = None
         self._held_until = 0
+        wake = getattr(cpu, "wake", None)
+        if wake is not None and recorder.memory_only and switch_on(WAKE_SAMPLES_ENV_VAR):
+            library = _sampletick_library()
+            if library is not None:
+                wake.sources.append(SampleSource(self, library))
 
     def start(self, first_cycle: int) -> None:
         """Sample at ``first_cycle`` and every period after (after a reset, too)."""
@@ -98,3 +136,72 @@ class PeriodicSampler:
             self._event.cancel()
             self._held_from = None
             self._event = self._schedule(held_from)
+
+
+class SampleSource:
+    """The sampler's event, lent to the native wake (its ``sources``) for a call: C fires
+    the ticks it reaches while the core sleeps, each recorded by :meth:`Recorder.sample`."""
+
+    def __init__(self, sampler: PeriodicSampler, library: ctypes.CDLL) -> None:
+        self._sampler = sampler
+        self._record = record = SampleTickRecord(period_cycles=sampler._period)
+        self._callback = _SAMPLE(self._sample)
+        record.sample = ctypes.cast(self._callback, ctypes.c_void_p).value
+        self._fire = ctypes.cast(library.st_fire, ctypes.c_void_p).value or 0
+        base = ctypes.addressof(record)
+        self._addresses = tuple(base + getattr(SampleTickRecord, name).offset
+                                for name in ("next_cycle", "next_sequence", "draws", "owned"))
+        self._event: ScheduledEvent | None = None
+        self._popped = False
+        self._error: BaseException | None = None
+        self._kept = library
+
+    def _sample(self, cycle: int) -> int:
+        try:
+            self._sampler._recorder.sample(cycle)
+        except BaseException as error:  # (raised again by take_back, in Python)
+            self._error = error
+            return 1
+        return 0
+
+    def serves(self, event: Any) -> bool:
+        """Whether ``event`` is the sampler's, which the wake can fire."""
+        sampler = self._sampler
+        return event is sampler._event and sampler._recorder.memory_only
+
+    def hand_over(self, source: Any) -> bool:
+        """Lend the sampler's event, in ``source`` (a WakeSourceRecord): the ticks held
+        while the core slept are recorded first (nothing has run since)."""
+        sampler = self._sampler
+        event = sampler._event
+        if event is None or event.cancelled or not sampler._recorder.memory_only:
+            return False
+        if sampler._held_from is not None:
+            sampler._record_held(sampler._held_until - 1)
+        record = self._record
+        record.next_cycle, record.next_sequence = event.cycle, event.sequence
+        record.period_cycles, record.owned, record.failed = sampler._period, 1, 0
+        self._event, self._popped = event, sampler._scheduler.withdraw(event)
+        sampler._event = None
+        source.record, source.fire = ctypes.addressof(record), self._fire
+        source.cycle, source.sequence, source.draws, source.owned = self._addresses
+        source.quiet, source.irq = int(event.quiet), -1
+        return True
+
+    def take_back(self) -> None:
+        """Put the next tick's event back in the scheduler, where C planned it."""
+        event, record, sampler = self._event, self._record, self._sampler
+        if event is None:
+            return
+        self._event, record.owned = None, 0
+        scheduler = sampler._scheduler
+        if self._popped:
+            sampler._event = scheduler.restore(event, record.next_cycle, record.next_sequence)
+        else:
+            restored = scheduler.schedule_drawn(record.next_cycle, record.next_sequence,
+                                                sampler._fire, event.name)
+            restored.quiet = event.quiet
+            sampler._event = restored
+        error, self._error = self._error, None
+        if error is not None:
+            raise error

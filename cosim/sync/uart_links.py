@@ -35,6 +35,8 @@ LOOPBACK = "127.0.0.1"
 class CaptureTx:
     """Records each transmitted byte with the cycle its frame completed."""
 
+    foldable = True  # may hear of a frame after its cycle (the native wake's)
+
     def __init__(self) -> None:
         self.frames: list[tuple[int, int]] = []
 
@@ -59,6 +61,8 @@ class ConsoleTx:
     ``write`` defaults to standard output. Text after the last newline waits for
     :meth:`flush`.
     """
+
+    foldable = True
 
     def __init__(self, write: Callable[[str], None] | None = None) -> None:
         self._write = write if write is not None else self._stdout
@@ -90,6 +94,8 @@ class ConsoleTx:
 
 class FileTx:
     """Appends each transmitted byte to a file (unbuffered, so the file is always current)."""
+
+    foldable = True
 
     def __init__(self, path: str | Path, *, truncate: bool = False) -> None:
         self.path = Path(path)

@@ -25,8 +25,12 @@ def stepper_elf(firmware: Callable[[str, str], Path]) -> Path:
 
 
 def _run(monkeypatch: pytest.MonkeyPatch, alarm: str, duration: str = "7 s",
-         testbench: str = "stepper.toml") -> RunRecord:
+         testbench: str = "stepper.toml", wake_alarm: str = "1",
+         wake_samples: str = "1", wake_uart: str | None = None) -> RunRecord:
     monkeypatch.setenv("COSIM_NATIVE_ALARM", alarm)
+    monkeypatch.setenv("COSIM_WAKE_UART", wake_uart if wake_uart is not None else alarm)
+    monkeypatch.setenv("COSIM_WAKE_ALARM", wake_alarm)
+    monkeypatch.setenv("COSIM_WAKE_SAMPLES", wake_samples)
     bench = load_testbench(ROOT / "testbenches" / testbench,
                            [("testbench.duration", duration)])
     return run_variant(bench)
@@ -43,8 +47,8 @@ def assert_same_devices(a: RunRecord, b: RunRecord) -> None:
 
 def test_the_alarm_served_in_c_gives_the_python_run(
         monkeypatch: pytest.MonkeyPatch, stepper_elf: Path) -> None:
-    python = _run(monkeypatch, "0")
-    native = _run(monkeypatch, "1")
+    python = _run(monkeypatch, "0", wake_alarm="0", wake_samples="0")
+    native = _run(monkeypatch, "1", wake_alarm="0", wake_samples="0")
     timer = native.simulation.devices["TIM1"]
     assert timer.alarm is not None and python.simulation.devices["TIM1"].alarm is None
     assert len(timer.matches) > 2000   # every step's alarm rang
@@ -55,6 +59,32 @@ def test_the_alarm_served_in_c_gives_the_python_run(
     assert_same_devices(native, python)
     assert native.simulation.cpu.scheduler.sequence_counter.value == \
         python.simulation.cpu.scheduler.sequence_counter.value
+
+
+@pytest.mark.parametrize(("wake_alarm", "wake_samples", "wake_uart"),
+                         [("1", "0", "0"), ("0", "1", "0"), ("0", "0", "1"), ("1", "1", "0"),
+                          ("1", "1", "1")])
+def test_the_wake_firing_matches_samples_and_frames_gives_the_python_run(
+        monkeypatch: pytest.MonkeyPatch, stepper_elf: Path, wake_alarm: str,
+        wake_samples: str, wake_uart: str) -> None:
+    python = _run(monkeypatch, "0", wake_alarm="0", wake_samples="0")
+    native = _run(monkeypatch, "1", wake_alarm=wake_alarm, wake_samples=wake_samples,
+                  wake_uart=wake_uart)
+    wake = native.simulation.cpu.wake
+    assert wake is not None and python.simulation.cpu.wake is not None
+    assert not python.simulation.cpu.wake.sources
+    kinds = {type(source).__name__ for source in wake.sources}
+    assert ("AlarmSource" in kinds) == (wake_alarm == "1")
+    assert ("SampleSource" in kinds) == (wake_samples == "1")
+    assert ("UartTxSource" in kinds) == (wake_uart == "1")
+    if wake_alarm == wake_samples == wake_uart == "1":
+        assert wake.wakes() > 3000   # nearly every interrupt of the run
+    assert wake.wakes() > (1000 if wake_samples == "1" else 200) if wake_alarm == "1" else True
+    assert_same_run(native, python)
+    assert_same_devices(native, python)
+    if wake_samples == "0":   # (a sample planned in C draws a sequence at every tick)
+        assert native.simulation.cpu.scheduler.sequence_counter.value == \
+            python.simulation.cpu.scheduler.sequence_counter.value
 
 
 def test_a_python_write_between_native_ones_is_taken_in_order(
@@ -81,3 +111,63 @@ def test_a_python_write_between_native_ones_is_taken_in_order(
         results.append(run_variant(bench, instrument=disturb))
     assert_same_run(*results)
     assert_same_devices(*results)
+
+
+def test_wake_samples_of_plain_events_are_the_quiet_ones(
+        monkeypatch: pytest.MonkeyPatch, stepper_elf: Path) -> None:
+    """The sampler's events lent to the wake, quiet or not (a plain event wakes the
+    core), give what the Python sampler gives with one plain event per tick."""
+    from cosim.sync.sampling import PeriodicSampler
+
+    quiet = _run(monkeypatch, "1", "2 s")
+    monkeypatch.setattr(PeriodicSampler, "quiet_events", False)
+    plain = _run(monkeypatch, "1", "2 s")
+    monkeypatch.setattr(PeriodicSampler, "skip_while_asleep", False)
+    python = _run(monkeypatch, "0", "2 s", wake_alarm="0", wake_samples="0")
+    assert_same_run(quiet, python)
+    assert_same_run(plain, python)
+    assert_same_devices(plain, python)
+
+
+def test_a_sink_that_must_hear_each_frame_at_once_keeps_frames_in_python(
+        monkeypatch: pytest.MonkeyPatch, stepper_elf: Path) -> None:
+    heard: list[tuple[int, int, int]] = []
+
+    class Immediate:
+        """A sink that reads the clock: it must be called at the frame's cycle."""
+
+        def __init__(self, clock: object) -> None:
+            self._clock = clock
+
+        def transmit(self, cycle: int, byte: int) -> None:
+            heard.append((cycle, byte, self._clock.cycles))  # type: ignore[attr-defined]
+
+    def attach(sim: object) -> None:
+        uart = sim.devices["UART0"]  # type: ignore[attr-defined]
+        uart.connect(Immediate(sim.cpu.clock.state))  # type: ignore[attr-defined]
+
+    runs = []
+    for switch in ("1", "0"):
+        for name in ("COSIM_NATIVE_ALARM", "COSIM_WAKE_ALARM", "COSIM_WAKE_SAMPLES",
+                     "COSIM_WAKE_UART"):
+            monkeypatch.setenv(name, switch)
+        bench = load_testbench(ROOT / "testbenches" / "stepper.toml",
+                               [("testbench.duration", "2 s")])
+        runs.append((run_variant(bench, instrument=attach), heard[:]))
+        heard.clear()
+    (native, native_heard), (python, python_heard) = runs
+    # Called as the frames end, with the clock where Python's own run has it.
+    assert len(native_heard) > 30 and native_heard == python_heard
+    assert_same_run(native, python)
+
+
+def test_the_motion_simulator_is_the_same_with_the_switches(
+        monkeypatch: pytest.MonkeyPatch, firmware: Callable[[str, str], Path]) -> None:
+    """The other Arduino testbench (no native GPIO path, so no native alarm, and no
+    periodic samples) lends the wake nothing: the same run with the switches on and off."""
+    firmware("cosim-uno", "sketches/motion_sim/motion_sim")
+    native = _run(monkeypatch, "1", "3 s", "motion_sim.toml")
+    wake = native.simulation.cpu.wake
+    assert wake is not None and not wake.sources
+    python = _run(monkeypatch, "0", "3 s", "motion_sim.toml", wake_alarm="0", wake_samples="0")
+    assert_same_run(native, python)

@@ -72,6 +72,8 @@ def test_the_stepper_run_is_the_same_with_every_path(
 
 def test_skipped_and_quiet_samples_are_the_samples_of_every_tick(
         monkeypatch: pytest.MonkeyPatch, stepper_elf: Path) -> None:
+    # (The Python sampler's skipping: the native wake's samples draw at every tick.)
+    monkeypatch.setenv("COSIM_WAKE_SAMPLES", "0")
     skipped = _run(monkeypatch, "1", "2 s")
     monkeypatch.setattr(PeriodicSampler, "skip_while_asleep", False)
     monkeypatch.setattr(PeriodicSampler, "quiet_events", False)

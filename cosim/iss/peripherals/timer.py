@@ -86,7 +86,9 @@ class BasicTimer(RegisterDevice):
         """Apply what the native paths did: the CCR1 write's match, the wake's overflows,
         then the SR clears."""
         alarm = self.alarm
-        if alarm is not None and alarm.match_new:
+        if alarm is not None and (alarm.match_new or alarm.wake_held):
+            if alarm.wake_held:
+                self.take_alarm_back()  # (Python looks: the wake gets it back, and returns)
             self.adopt_native_match()
         record = self.wake
         if record is not None:
@@ -121,6 +123,48 @@ class BasicTimer(RegisterDevice):
         if record.match_live:
             self._match = self._scheduler.schedule_drawn(
                 record.match_cycle, record.match_sequence, self._on_match, self._compare_name)
+
+    @property
+    def match_event(self) -> ScheduledEvent | None:
+        """The scheduled event of the next compare match (None: none planned)."""
+        return self._match
+
+    def lend_alarm(self) -> int | None:
+        """Lend the compare match and SR to the native wake (through ``alarm``): the match
+        leaves the scheduler, and C fires it as :meth:`_on_match` would. Returns the
+        exception number a match pends (-1: none), or None when it cannot be lent."""
+        record = self.alarm
+        if record is None or self.wake is not None or not record.alarm_ok or \
+                not self.bank.values[DIER] & DIER_CC1IE:
+            return None
+        self.flush_native()   # (a match C planned is adopted first)
+        match = self._match
+        record.match_live = 0
+        record.wake_cycle = _NONE
+        if match is not None and not match.cancelled:
+            self._scheduler.withdraw(match)
+            record.match_live, record.match_sequence = 1, match.sequence
+            record.match_cycle = record.wake_cycle = match.cycle
+        self._match = None
+        record.ccr1, record.match_new = self.bank.values[CCR1], 1
+        record.sr, record.match_log_len, record.wake_held = self.bank.values[SR], 0, 1
+        irq = self._irq
+        record.wake_irq = -1 if irq is None else 16 + irq.number
+        return int(record.wake_irq)
+
+    def take_alarm_back(self) -> None:
+        """Fold in what the native wake did with the lent match: the matches it fired, SR,
+        and the match left planned (adopted)."""
+        record = self.alarm
+        if record is None or not record.wake_held:
+            return
+        record.wake_held = 0
+        count = record.match_log_len
+        if count:
+            self.matches += record.match_log[:count]
+            record.match_log_len = 0
+        self.bank.values[SR] = record.sr
+        self.adopt_native_match()
 
     def _mirror_alarm(self) -> None:
         record = self.alarm
@@ -251,6 +295,7 @@ class BasicTimer(RegisterDevice):
 
     def reset(self) -> None:
         """Stopped at 0."""
+        self.take_alarm_back()
         self.take_back_from_wake()
         if self.native is not None:
             self.native.pending_clear = 0

@@ -41,6 +41,11 @@ into the empty holding register while a frame is on the wire: with a ``mirror`` 
 SR and the holding register live in it (C changes them too), CR and whether the shifter
 is busy are written there at every change, and the DR writes C served wait in its log
 until :attr:`tx_writes` or the next DR write in Python folds them in.
+
+The frame's end can be lent to the native wake (:meth:`lend_tx`, through the mirror): C
+completes frames as :meth:`_tx_done` does, and :meth:`take_tx_back` hands them to the
+sinks (each one that may hear of a frame after its cycle: ``foldable``), in order, at
+their cycles, before Python looks at the UART again.
 """
 
 from __future__ import annotations
@@ -85,6 +90,8 @@ class Uart(RegisterDevice):
     """The UART; connect TX sinks and RX sources with :meth:`connect`."""
 
     _held: int | None  # the holding register while no mirror holds it
+    _shifter: int | None  # the byte on the wire
+    _tx_event: ScheduledEvent | None  # the end of its frame
 
     def __init__(self, name: str, base: int, *, scheduler: CycleScheduler,
                  irq: IrqLine | None, clock_hz: int, baud: int = 115200) -> None:
@@ -96,6 +103,7 @@ class Uart(RegisterDevice):
         self.tx_sinks: list[UartTxSink] = []
         self.rx_sources: list[UartRxSource] = []
         self.mirror: Any = None  # a UartMirror while SR and CR reads are served natively
+        self._tx_lent: tuple[ScheduledEvent, bool] | None = None  # (event, left the heap)
         self._init_state()
         super().__init__(name, base)
 
@@ -140,6 +148,61 @@ class Uart(RegisterDevice):
                                strict=True)
         mirror.log_len = 0
 
+    # --- the native wake --------------------------------------------------------------
+
+    @property
+    def irq_line(self) -> IrqLine | None:
+        """The NVIC line the UART pends (None: none)."""
+        return self._irq
+
+    @property
+    def tx_event(self) -> ScheduledEvent | None:
+        """The scheduled end of the frame on the wire (None: the shifter is idle)."""
+        return self._tx_event
+
+    def lend_tx(self) -> int | None:
+        """Lend the frame end to the native wake (through the mirror): the event leaves
+        the scheduler, and C completes frames as :meth:`_tx_done` would. Returns the
+        exception a TXE or TC pends (-1: none), or None when it cannot be lent (no frame
+        on the wire, a sink that must hear of each frame at once)."""
+        mirror, event = self.mirror, self._tx_event
+        if mirror is None or event is None or event.cancelled or self._shifter is None or \
+                not all(getattr(sink, "foldable", False) for sink in self.tx_sinks):
+            return None
+        self._tx_lent = (event, self.scheduler.withdraw(event))
+        self._tx_event = None
+        mirror.tx_cycle, mirror.tx_sequence = event.cycle, event.sequence
+        mirror.shifter, mirror.frame_cycles = self._shifter, self.frame_cycles
+        mirror.tx_log_len, mirror.wake_held = 0, 1
+        irq = self._irq
+        mirror.wake_irq = -1 if irq is None else 16 + irq.number
+        return int(mirror.wake_irq)
+
+    def take_tx_back(self) -> None:
+        """Hand the frames the wake completed to the sinks, in order, and put the next
+        frame end, if one is on the wire, back in the scheduler."""
+        mirror, lent = self.mirror, self._tx_lent
+        if mirror is None or lent is None:
+            return
+        self._tx_lent, mirror.wake_held = None, 0
+        for k in range(mirror.tx_log_len):
+            cycle, byte = int(mirror.tx_log_cycles[k]), int(mirror.tx_log_bytes[k])
+            self.transmitted.append((cycle, byte))
+            for sink in self.tx_sinks:
+                sink.transmit(cycle, byte)
+        mirror.tx_log_len = 0
+        event, popped = lent
+        if not mirror.shifter_busy:
+            self._shifter = None
+            self._tx_event = None
+            return
+        self._shifter = int(mirror.shifter)
+        if popped:
+            self._tx_event = self.scheduler.restore(event, mirror.tx_cycle, mirror.tx_sequence)
+        else:
+            self._tx_event = self.scheduler.schedule_drawn(
+                mirror.tx_cycle, mirror.tx_sequence, self._tx_done, event.name)
+
     def mirror_registers(self, mirror: Any) -> None:
         """Keep SR, CR, the holding register and the shifter's state in ``mirror`` (a
         ``UartMirror``) from now on."""
@@ -151,10 +214,10 @@ class Uart(RegisterDevice):
     def _init_state(self) -> None:
         self.sr = SR_TXE | SR_TC
         self.rdr = 0
-        self._shifter: int | None = None
+        self._shifter = None
         self._held = None  # the holding register (in the mirror while there)
         self._holding = None
-        self._tx_event: ScheduledEvent | None = None
+        self._tx_event = None
         self._rx_queue: deque[int] = deque()
         self._rx_byte: int | None = None  # the frame on the RX wire
         self._rx_event: ScheduledEvent | None = None
@@ -195,6 +258,7 @@ class Uart(RegisterDevice):
 
     def reset(self) -> None:
         """Idle, empty, BRR from the baud option; RX sources schedule their bytes again."""
+        self.take_tx_back()
         super().reset()
         for event in (self._tx_event, self._rx_event):
             if event is not None:
@@ -255,6 +319,8 @@ class Uart(RegisterDevice):
     def write(self, address: int, size_bytes: int, value: int, now_cycles: int) -> None:
         """A software write; DR takes the low byte of a write to its offset 0."""
         offset = address - self.base
+        if self._tx_lent is not None and offset & ~3 != CR:
+            self.take_tx_back()  # (the wake sees it and returns)
         if offset & ~3 == DR:
             if offset == DR:  # not through the bank: a sub-word merge would read DR
                 self._write_dr(value, now_cycles)
