@@ -60,7 +60,9 @@ enum { NATIVE_NONE = -1, NATIVE_DUE = -2 };  /* else a timer's index, or a sourc
 #define SOURCE_INDEX 16
 /* fire's result: the exception it pended, or one of these */
 enum { SOURCE_NOTHING = -1, SOURCE_NOT_FIRED = -2, SOURCE_FIRED_STOP = -3 };
-typedef int32_t (*source_fire_fn)(void *record, uint64_t cycle, uint64_t *sequence_counter);
+/* horizon: the earliest cycle anything else is planned at (no code runs before it) */
+typedef int32_t (*source_fire_fn)(void *record, uint64_t cycle, uint64_t *sequence_counter,
+                                  uint64_t horizon);
 
 /* Mirrored field for field by WakeSourceRecord in native_wake.py. */
 typedef struct {
@@ -211,7 +213,16 @@ static int fire_source(wake_state *w, uint32_t k)
         n++;
     if (s->irq >= 0 && n == w->pended_count && n == WAKE_MAX_TIMERS)
         return 0;  /* no room to note its pend: Python fires it */
-    int32_t result = s->fire(s->record, *s->cycle, w->sequence_counter);
+    uint64_t horizon = w->head_cycle < w->until_cycles ? w->head_cycle : w->until_cycles;
+    if (w->due_cycle != NULL && *w->due_cycle < horizon)
+        horizon = *w->due_cycle;
+    for (uint32_t j = 0; j < w->timer_count; j++)
+        if (w->timers[j].next_cycle < horizon)
+            horizon = w->timers[j].next_cycle;
+    for (uint32_t j = 0; j < w->source_count; j++)
+        if (j != k && *w->sources[j].cycle < horizon)
+            horizon = *w->sources[j].cycle;
+    int32_t result = s->fire(s->record, *s->cycle, w->sequence_counter, horizon);
     if (result == SOURCE_NOT_FIRED || result == SOURCE_FIRED_STOP)
         return 0;
     if (result >= 0 && n == w->pended_count)

@@ -200,10 +200,11 @@ static int timer_write_ccr1(fr_region *region, fr_timer *timer, uint64_t offset,
 /* BasicTimer._on_match, for the native wake (a source's fire): the match logged, the
    waiting SR clears applied, CC1IF set; the exception to pend, or -1. The match stays to
    be adopted (none live), so Python's timer drops the one it lent. */
-int32_t fr_alarm_fire(void *record, uint64_t cycle, uint64_t *sequence_counter)
+int32_t fr_alarm_fire(void *record, uint64_t cycle, uint64_t *sequence_counter,
+                      uint64_t horizon)
 {
     fr_timer *timer = record;
-    (void)sequence_counter;
+    (void)sequence_counter, (void)horizon;
     if (timer->match_log_len == timer->match_log_cap)
         return FR_SOURCE_NOT_FIRED;
     timer->match_log[timer->match_log_len++] = cycle;
@@ -219,9 +220,11 @@ int32_t fr_alarm_fire(void *record, uint64_t cycle, uint64_t *sequence_counter)
 /* Uart._tx_done, for the native wake (a source's fire): the frame logged for Python's
    sinks, the held byte started back to back (its end drawn as the scheduler would) with
    TXE set, else TC set; the exception to pend (TXEIE, TCIE), or -1. */
-int32_t fr_uart_tx_fire(void *record, uint64_t cycle, uint64_t *sequence_counter)
+int32_t fr_uart_tx_fire(void *record, uint64_t cycle, uint64_t *sequence_counter,
+                        uint64_t horizon)
 {
     fr_uart *uart = record;
+    (void)horizon;
     if (uart->tx_log_len == FR_UART_TX_LOG)
         return FR_SOURCE_NOT_FIRED;
     uart->tx_log_cycles[uart->tx_log_len] = cycle;

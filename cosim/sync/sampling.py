@@ -43,7 +43,7 @@ from cosim.sync.recording import Recorder
 
 WAKE_SAMPLES_ENV_VAR = "COSIM_WAKE_SAMPLES"  # "0": no samples in the native wake
 _u64 = ctypes.c_uint64
-_SAMPLE = ctypes.CFUNCTYPE(ctypes.c_int32, ctypes.c_uint64)
+_SAMPLE = ctypes.CFUNCTYPE(ctypes.c_int32, ctypes.c_uint64, ctypes.c_uint64)
 
 
 class SampleTickRecord(ctypes.Structure):
@@ -51,6 +51,7 @@ class SampleTickRecord(ctypes.Structure):
 
     _fields_ = (("next_cycle", _u64), ("next_sequence", _u64), ("period_cycles", _u64),
                 ("draws", _u64), ("owned", ctypes.c_uint32), ("failed", ctypes.c_uint32),
+                ("hold", ctypes.c_uint32), ("reserved", ctypes.c_uint32),
                 ("sample", ctypes.c_void_p))
 
 
@@ -156,9 +157,14 @@ class SampleSource:
         self._error: BaseException | None = None
         self._kept = library
 
-    def _sample(self, cycle: int) -> int:
+    def _sample(self, cycle: int, ticks: int) -> int:
         try:
-            self._sampler._recorder.sample(cycle)
+            sampler = self._sampler
+            sampler._recorder.sample(cycle)
+            if ticks > 1:  # (memory is as it is now until the last of them: nothing runs)
+                period = sampler._period
+                sampler._recorder.sample_held(range(cycle + period, cycle + ticks * period,
+                                                    period))
         except BaseException as error:  # (raised again by take_back, in Python)
             self._error = error
             return 1
@@ -181,6 +187,7 @@ class SampleSource:
         record = self._record
         record.next_cycle, record.next_sequence = event.cycle, event.sequence
         record.period_cycles, record.owned, record.failed = sampler._period, 1, 0
+        record.hold = int(sampler.skip_while_asleep)
         self._event, self._popped = event, sampler._scheduler.withdraw(event)
         sampler._event = None
         source.record, source.fire = ctypes.addressof(record), self._fire
