@@ -171,3 +171,38 @@ def test_the_motion_simulator_is_the_same_with_the_switches(
     assert wake is not None and not wake.sources
     python = _run(monkeypatch, "0", "3 s", "motion_sim.toml", wake_alarm="0", wake_samples="0")
     assert_same_run(native, python)
+
+
+def test_interrupt_traces_see_the_wakes_entries_at_their_cycles(
+        monkeypatch: pytest.MonkeyPatch, stepper_elf: Path) -> None:
+    """With ``irq.*`` traced (an exception observer), the wake's entries of the compare and
+    UART interrupts are told at their cycles, as the Python loop tells them."""
+    signals = ["fw.commanded_steps", "plant.rotor_steps", "pin.GPIOA.4", "irq.*"]
+    runs = []
+    for switch in ("1", "0"):
+        for name in ("COSIM_NATIVE_ALARM", "COSIM_WAKE_ALARM", "COSIM_WAKE_SAMPLES",
+                     "COSIM_WAKE_UART"):
+            monkeypatch.setenv(name, switch)
+        bench = load_testbench(ROOT / "testbenches" / "stepper.toml",
+                               [("testbench.duration", "2 s"), ("trace.signals", signals)])
+        runs.append(run_variant(bench))
+    native, python = runs
+    assert native.simulation.cpu.wake.wakes() > 200
+    assert any(name.startswith("irq.") for name in native.simulation.trace.names())
+    assert_same_run(native, python)
+    assert_same_devices(native, python)
+
+
+def test_a_run_in_slices_is_the_unbroken_run(
+        monkeypatch: pytest.MonkeyPatch, stepper_elf: Path) -> None:
+    """Fifty slices (each end an exact stop: the wake returns at its ``until`` with the
+    lent events taken back) give the bits of one unbroken run with every path in Python."""
+    from cosim.testbench.runner import run_in_slices
+
+    seen: list[float] = []
+    bench = load_testbench(ROOT / "testbenches" / "stepper.toml",
+                           [("testbench.duration", "3 s")])
+    monkeypatch.setenv("COSIM_NATIVE_ALARM", "1")
+    sliced = run_variant(bench, driver=run_in_slices(lambda _v, done: seen.append(done), ""))
+    assert len(seen) >= 50
+    assert_same_run(sliced, _run(monkeypatch, "0", "3 s", wake_alarm="0", wake_samples="0"))
