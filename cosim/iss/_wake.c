@@ -18,12 +18,6 @@
  * conversion start for Python). A run that must be handled in Python is returned
  * untouched (WAKE_RAN); Cpu then does what it does after its own emu_start.
  *
- * One more event source may be served beside the timers (wake_source): a peripheral
- * whose periodic event a C function fires (the servo mark, cosim/sync/_zohturn.c, handed
- * over by ServoDemodulator.hand_to_wake); it takes its turn in the same order, may pend
- * one exception, and may leave an event to Python (then the wake returns asleep with it
- * still due).
- *
  * What the wake did waits in records until Python looks: the timers' SR, anchor and
  * update log here (BasicTimer.flush_native), the entries in the exception log of the
  * interrupt hook's record (fast_return, whose flush applies them in order with the
@@ -43,14 +37,8 @@ typedef int (*fr_take_fn)(void *uc, const void *config, int32_t group,
                           uint32_t number, uint32_t read_pc, uint32_t return_address,
                           uint32_t handler, uint32_t stkalign, uint32_t *frame_out);
 typedef void (*complete_fn)(void *state);
-/* A native event source's event at cycle (the servo mark, cosim/sync/_zohturn.c): 0
-   fired (*next_cycle: its next event's cycle; *pend: an exception to pend, or -1), else
-   Python must fire it (nothing touched). */
-typedef int (*source_fire_fn)(void *state, uint64_t cycle, uint64_t *next_cycle,
-                              int32_t *pend);
 
 #define WAKE_MAX_TIMERS 4
-#define WAKE_MAX_PENDED (WAKE_MAX_TIMERS + 1)  /* the timers' and the source's */
 #define WAKE_NONE UINT64_MAX
 #define WFI_INSTRUCTION 0xBF30u
 #define TIMER_SR_UIF 0x1u
@@ -58,7 +46,39 @@ typedef int (*source_fire_fn)(void *state, uint64_t cycle, uint64_t *next_cycle,
 #define LOG_ROOM 4  /* log items a step needs: an entry, its return, slack */
 
 enum { WAKE_ASLEEP = 1, WAKE_RAN = 2 };
-enum { NATIVE_NONE = -1, NATIVE_DUE = -2, NATIVE_SOURCE = -3 };  /* else a timer's index */
+enum { NATIVE_NONE = -1, NATIVE_DUE = -2 };  /* else a timer's index, or a source's */
+
+/* --- Other modules' native events (sources) -----------------------------------------
+   A module that keeps an event of its own in C (cosim/sync/_fastregs.c's timer compare
+   and UART frame end, cosim/sync/_sampletick.c's trace samples, cosim/sync/_zohturn.c's
+   servo mark) hands it to the wake through one record:
+   where its next event's cycle and sequence are (WAKE_NONE: none), the function that
+   fires it in its turn, the sequences the module draws while code runs (they are not
+   Python's), whether the module still lends it (Python may take it back) and the
+   exception it pends. A quiet source wakes no core: it fires in the turn of the event
+   that does. Sources are numbered after the timers: SOURCE_INDEX + k. */
+#define WAKE_MAX_SOURCES 4
+#define SOURCE_INDEX 16
+/* fire's result: the exception it pended, or one of these */
+enum { SOURCE_NOTHING = -1, SOURCE_NOT_FIRED = -2, SOURCE_FIRED_STOP = -3 };
+/* horizon: the earliest cycle anything else is planned at (no code runs before it) */
+typedef int32_t (*source_fire_fn)(void *record, uint64_t cycle, uint64_t *sequence_counter,
+                                  uint64_t horizon);
+
+/* Mirrored field for field by WakeSourceRecord in native_wake.py. */
+typedef struct {
+    void *record;
+    source_fire_fn fire;
+    uint64_t *cycle, *sequence;
+    uint64_t *draws;
+    uint32_t *owned;
+    uint32_t quiet;
+    int32_t irq;               /* the exception a fire may pend, -1: none */
+    uint32_t enabled;          /* as a timer's */
+    int32_t group;
+    uint32_t handler;
+    uint32_t reserved;
+} wake_source;
 
 /* Mirrored field for field by WakeTimerRecord in native_wake.py. */
 typedef struct {
@@ -77,21 +97,6 @@ typedef struct {
     uint64_t *log_cycles;      /* overflow cycles (BasicTimer.updates), log_cap of them */
     uint64_t log_len, log_cap;
 } wake_timer;
-
-/* Mirrored field for field by WakeSourceRecord in native_wake.py: a peripheral whose
-   periodic event (priority 0) native code fires (ServoDemodulator.hand_to_wake). */
-typedef struct {
-    uint32_t owned;            /* the wake serves its event; Python clears it to take it back */
-    int32_t irq;               /* the exception its event may pend, -1: none */
-    uint32_t enabled;          /* that exception is enabled in the NVIC */
-    int32_t group;             /* its group priority */
-    uint32_t handler;          /* its vector */
-    uint32_t declined;         /* out: the call ended at an event the source left to Python */
-    uint64_t next_cycle, next_sequence;
-    void *state;
-    source_fire_fn fire;
-    uint64_t fired;
-} wake_source;
 
 /* Mirrored field for field by WakeState in native_wake.py. */
 typedef struct {
@@ -125,17 +130,20 @@ typedef struct {
     wake_timer timers[WAKE_MAX_TIMERS];
     /* out */
     uint32_t outcome, run_status, run_pc, pended_count;
-    uint32_t pended[WAKE_MAX_PENDED];  /* pended here, not taken: Python pends them */
+    uint32_t pended[WAKE_MAX_TIMERS];  /* pended here, not taken: Python pends them */
     uint64_t run_target;       /* the deadline of the run returned (WAKE_RAN) */
     uint64_t sleep_cycles;     /* for the clock's sleep_cycles */
     uint64_t wakes;            /* interrupts taken here */
     uint32_t frame_out;
     uint32_t fold;             /* nothing observes exceptions: a step's log may be folded */
-    wake_source source;        /* owned 0: none */
+    uint32_t source_count;
+    uint32_t declined;         /* out: a source left its event to Python (not fired) */
+    wake_source sources[WAKE_MAX_SOURCES];
 } wake_state;
 
 uint64_t wake_sizeof_state(void) { return sizeof(wake_state); }
 uint64_t wake_sizeof_timer(void) { return sizeof(wake_timer); }
+uint64_t wake_sizeof_source(void) { return sizeof(wake_source); }
 
 /* (c1, p1, s1) before (c2, p2, s2): the scheduler's order. */
 static int before(uint64_t c1, int64_t p1, uint64_t s1, uint64_t c2, int64_t p2, uint64_t s2)
@@ -165,12 +173,14 @@ static int earliest_native(const wake_state *w, uint64_t *cycle, uint64_t *seque
             found = (int)k;
         }
     }
-    const wake_source *s = &w->source;
-    if (s->owned &&
-        (found == NATIVE_NONE || before(s->next_cycle, 0, s->next_sequence, c, 0, q))) {
-        c = s->next_cycle;
-        q = s->next_sequence;
-        found = NATIVE_SOURCE;
+    for (uint32_t k = 0; k < w->source_count; k++) {
+        const wake_source *s = &w->sources[k];
+        if (*s->cycle != WAKE_NONE &&
+            (found == NATIVE_NONE || before(*s->cycle, 0, *s->sequence, c, 0, q))) {
+            c = *s->cycle;
+            q = *s->sequence;
+            found = SOURCE_INDEX + (int)k;
+        }
     }
     *cycle = c;
     *sequence = q;
@@ -189,35 +199,47 @@ static int state_ok(const wake_state *w)
     for (uint32_t k = 0; k < w->timer_count; k++)
         if (!w->timers[k].owned || w->timers[k].log_len == w->timers[k].log_cap)
             return 0;
+    for (uint32_t k = 0; k < w->source_count; k++)
+        if (!*w->sources[k].owned)
+            return 0;
     return 1;
 }
 
-/* Pend exception `number` (a set: pending twice is pending). */
-static void pend(wake_state *w, uint32_t number)
+/* Fire source k's event in its turn: 1 to go on, 0 to return to Python (unfired, or
+   fired and asking for Python). */
+static int fire_source(wake_state *w, uint32_t k)
 {
-    uint32_t k = 0;
-    while (k < w->pended_count && w->pended[k] != number)
-        k++;
-    if (k == w->pended_count && k < WAKE_MAX_PENDED)
-        w->pended[w->pended_count++] = number;
-}
-
-/* The source's event at its cycle: 1 fired, 0 when Python must fire it. */
-static int fire_source(wake_state *w)
-{
-    wake_source *s = &w->source;
-    uint64_t next = 0;
-    int32_t number = -1;
-    if (s->fire(s->state, s->next_cycle, &next, &number) != 0) {
-        s->declined = 1;
+    wake_source *s = &w->sources[k];
+    uint32_t n = 0;
+    while (n < w->pended_count && w->pended[n] != (uint32_t)s->irq)
+        n++;
+    if (s->irq >= 0 && n == w->pended_count && n == WAKE_MAX_TIMERS)
+        return 0;  /* no room to note its pend: Python fires it */
+    uint64_t horizon = w->head_cycle < w->until_cycles ? w->head_cycle : w->until_cycles;
+    if (w->due_cycle != NULL && *w->due_cycle < horizon)
+        horizon = *w->due_cycle;
+    for (uint32_t j = 0; j < w->timer_count; j++)
+        if (w->timers[j].next_cycle < horizon)
+            horizon = w->timers[j].next_cycle;
+    for (uint32_t j = 0; j < w->source_count; j++)
+        if (j != k && *w->sources[j].cycle < horizon)
+            horizon = *w->sources[j].cycle;
+    int32_t result = s->fire(s->record, *s->cycle, w->sequence_counter, horizon);
+    if (result == SOURCE_NOT_FIRED)
+        w->declined = 1;
+    if (result == SOURCE_NOT_FIRED || result == SOURCE_FIRED_STOP)
         return 0;
-    }
-    s->next_cycle = next;
-    s->next_sequence = (*w->sequence_counter)++;
-    s->fired++;
-    if (number >= 0)
-        pend(w, (uint32_t)number);
+    if (result >= 0 && n == w->pended_count)
+        w->pended[w->pended_count++] = (uint32_t)result;
     return 1;
+}
+
+static uint64_t source_draws(const wake_state *w)
+{
+    uint64_t draws = 0;
+    for (uint32_t k = 0; k < w->source_count; k++)
+        draws += *w->sources[k].draws;
+    return draws;
 }
 
 /* BasicTimer._on_overflow for an owned timer at its event's cycle. */
@@ -230,8 +252,13 @@ static void fire_timer(wake_state *w, wake_timer *t)
         *t->pending_clear = 0;
     }
     t->sr |= TIMER_SR_UIF;
-    if (t->irq >= 0)
-        pend(w, (uint32_t)t->irq);
+    if (t->irq >= 0) {
+        uint32_t k = 0;
+        while (k < w->pended_count && w->pended[k] != (uint32_t)t->irq)
+            k++;
+        if (k == w->pended_count)  /* (a set: pending twice is pending) */
+            w->pended[w->pended_count++] = (uint32_t)t->irq;
+    }
     t->anchor_cycle = cycle;
     t->overflowed = 1;
     t->next_cycle = cycle + t->period_cycles;
@@ -244,23 +271,27 @@ static int take(wake_state *w, uint32_t *handler)
 {
     if (w->pended_count != 1 || w->fr->active_count != 0)
         return 0;
-    uint32_t number = w->pended[0], enabled = 0, vector = 0;
-    int32_t group = 0;
+    const wake_timer *t = NULL;
     for (uint32_t k = 0; k < w->timer_count; k++)
-        if (w->timers[k].irq == (int32_t)number) {
-            enabled = w->timers[k].enabled;
-            group = w->timers[k].group;
-            vector = w->timers[k].handler;
-        }
-    if (w->source.owned && w->source.irq == (int32_t)number) {
-        enabled = w->source.enabled;
-        group = w->source.group;
-        vector = w->source.handler;
+        if (w->timers[k].irq == (int32_t)w->pended[0])
+            t = &w->timers[k];
+    uint32_t found = t != NULL, enabled = 0, handler_address = 0;
+    int32_t group = 0;
+    if (t != NULL) {
+        enabled = t->enabled, group = t->group, handler_address = t->handler;
+    } else {  /* a source's exception */
+        for (uint32_t k = 0; k < w->source_count; k++)
+            if (w->sources[k].irq == (int32_t)w->pended[0]) {
+                const wake_source *s = &w->sources[k];
+                enabled = s->enabled, group = s->group, handler_address = s->handler;
+                found = 1;
+            }
     }
-    if (!enabled)
+    if (!found || !enabled)
         return 0;
+    uint32_t number = w->pended[0];
     if (w->fr_take(w->uc, w->frame_config, group, THREAD_PRIORITY, w->priority_mask,
-                   w->prigroup, number, 0, w->sleep_pc, vector, w->stkalign,
+                   w->prigroup, number, 0, w->sleep_pc, handler_address, w->stkalign,
                    &w->frame_out) != 0)
         return 0;  /* masked (Python's wake test), or a stacking fault Python reports */
     fast_return *f = w->fr;
@@ -271,7 +302,7 @@ static int take(wake_state *w, uint32_t *handler)
     *w->cycles += f->entry_cycles;
     w->pended_count = 0;
     w->wakes++;
-    *handler = vector & ~1u;
+    *handler = handler_address & ~1u;
     return 1;
 }
 
@@ -296,9 +327,9 @@ static int sleep_until_taken(wake_state *w, uint32_t *handler)
                 break;
             if (next == NATIVE_DUE)
                 w->complete_due(w->due_state);
-            else if (next == NATIVE_SOURCE) {
-                if (!fire_source(w))
-                    return 0;  /* Python fires it (and what follows) */
+            else if (next >= SOURCE_INDEX) {
+                if (!fire_source(w, (uint32_t)(next - SOURCE_INDEX)))
+                    return 0;
             } else if (w->timers[next].log_len == w->timers[next].log_cap)
                 return 0;
             else
@@ -306,14 +337,15 @@ static int sleep_until_taken(wake_state *w, uint32_t *handler)
         }
         if (w->pended_count)
             return take(w, handler);
-        /* What wakes the core: a timer's overflow, the source's event or a Python event
-           (the native path's event pends nothing, and a sleeping core sleeps past it). */
+        /* What wakes the core: a timer's overflow or a Python event (the native path's
+           event pends nothing, and a sleeping core sleeps past it). */
         uint64_t target = WAKE_NONE;
         for (uint32_t k = 0; k < w->timer_count; k++)
             if (w->timers[k].next_cycle < target)
                 target = w->timers[k].next_cycle;
-        if (w->source.owned && w->source.next_cycle < target)
-            target = w->source.next_cycle;
+        for (uint32_t k = 0; k < w->source_count; k++)
+            if (!w->sources[k].quiet && *w->sources[k].cycle < target)
+                target = *w->sources[k].cycle;
         if (target == WAKE_NONE || w->head_cycle <= target ||
             (w->until_cycles != WAKE_NONE && target >= w->until_cycles))
             return 0;  /* Python sleeps to it */
@@ -347,7 +379,7 @@ static int run_to_wfi(wake_state *w, uint32_t pc)
     if (w->until_cycles < target)
         target = w->until_cycles;
     *w->deadline = target;
-    uint64_t sequence = *w->sequence_counter;
+    uint64_t sequence = *w->sequence_counter, lent_draws = source_draws(w);
     uint64_t due = w->due_cycle != NULL ? *w->due_cycle : WAKE_NONE;
     w->run_pc = pc;
     w->run_target = target;
@@ -360,7 +392,7 @@ static int run_to_wfi(wake_state *w, uint32_t pc)
         return 0;
     /* Nobody scheduled or handed an event over: the one draw allowed is a conversion
        start of the native path ending in C (an event it keeps itself). */
-    uint64_t drawn = *w->sequence_counter - sequence;
+    uint64_t drawn = *w->sequence_counter - sequence - (source_draws(w) - lent_draws);
     uint64_t due_now = w->due_cycle != NULL ? *w->due_cycle : WAKE_NONE;
     if (due != WAKE_NONE ? (due_now != due || drawn != 0)
                          : (drawn != 0 && (drawn != 1 || due_now == WAKE_NONE ||
@@ -384,7 +416,7 @@ static int run_to_wfi(wake_state *w, uint32_t pc)
 uint32_t wake_run(wake_state *w)
 {
     w->pended_count = 0;
-    w->source.declined = 0;
+    w->declined = 0;
     for (;;) {
         uint32_t handler = 0;
         if (!sleep_until_taken(w, &handler))

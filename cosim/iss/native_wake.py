@@ -17,12 +17,12 @@ still to be settled to Python. An exception observer (the ``irq.*``
 trace) is told of the wake's entries, and of the returns, at their cycles when Python
 replays the exception log: the wake returns to Python each time the log fills.
 
-Beside the timers, one peripheral with a periodic event of its own can be a native event
-source: a servo demodulator whose marks ``cosim.sync.native_turn`` fires in C
-(:meth:`ServoDemodulator.hand_to_wake
-<cosim.iss.peripherals.servo_demod.ServoDemodulator.hand_to_wake>`). Its event takes its
-turn in the same order; a mark the source leaves to Python (a plant crossing) ends the
-call with the core asleep and the mark still due, for Python to fire.
+Other modules' native events join through :attr:`NativeWake.sources` (a timer's compare
+match planned in C, a UART's frame end, the trace's periodic samples, a servo
+demodulator's mark with the disk plant held in C): each source says which scheduled event
+it can serve (``serves(event)``), lends it for a call (``hand_over(record)`` fills a
+:class:`WakeSourceRecord` and withdraws the event; False: not now) and takes it back
+(``take_back()``, folding in what C did).
 """
 
 from __future__ import annotations
@@ -36,13 +36,13 @@ from unicorn import arm_const as arm
 from unicorn.unicorn_py3.unicorn import uclib
 
 from cosim.iss.fast_return import fast_paths_enabled
-from cosim.iss.peripherals.servo_demod import ServoDemodulator
 from cosim.iss.peripherals.timer import BasicTimer
 from cosim.iss.unicorn_calls import address_of, bare_function, engine_handle, native_helper
 from cosim.switches import switch_on
 
 WAKE_ENV_VAR = "COSIM_NATIVE_WAKE"  # "0": every wake in Python
 MAX_TIMERS = 4  # as _wake.c's WAKE_MAX_TIMERS
+MAX_SOURCES = 4  # as _wake.c's WAKE_MAX_SOURCES
 LOG_CYCLES = 4096  # overflows a timer logs before the wake returns for Python to fold them
 # A call that serves fewer wakes than this costs more than it saves (every run needed
 # Python: a plant traced at every sync, a peripheral on the Python path): the next
@@ -67,13 +67,13 @@ class WakeTimerRecord(ctypes.Structure):
 
 
 class WakeSourceRecord(ctypes.Structure):
-    """``wake_source`` of _wake.c: a peripheral's periodic event fired in C."""
+    """``wake_source`` of _wake.c: another module's native event, lent for one call."""
 
     _fields_ = (
-        ("owned", ctypes.c_uint32), ("irq", ctypes.c_int32), ("enabled", ctypes.c_uint32),
-        ("group", ctypes.c_int32), ("handler", ctypes.c_uint32), ("declined", ctypes.c_uint32),
-        ("next_cycle", _U64), ("next_sequence", _U64),
-        ("state", ctypes.c_void_p), ("fire", ctypes.c_void_p), ("fired", _U64),
+        ("record", ctypes.c_void_p), ("fire", ctypes.c_void_p), ("cycle", ctypes.c_void_p),
+        ("sequence", ctypes.c_void_p), ("draws", ctypes.c_void_p), ("owned", ctypes.c_void_p),
+        ("quiet", ctypes.c_uint32), ("irq", ctypes.c_int32), ("enabled", ctypes.c_uint32),
+        ("group", ctypes.c_int32), ("handler", ctypes.c_uint32), ("reserved", ctypes.c_uint32),
     )
 
 
@@ -99,10 +99,11 @@ class WakeState(ctypes.Structure):
         ("timers", WakeTimerRecord * MAX_TIMERS),
         ("outcome", ctypes.c_uint32), ("run_status", ctypes.c_uint32),
         ("run_pc", ctypes.c_uint32), ("pended_count", ctypes.c_uint32),
-        ("pended", ctypes.c_uint32 * (MAX_TIMERS + 1)),
+        ("pended", ctypes.c_uint32 * MAX_TIMERS),
         ("run_target", _U64), ("sleep_cycles", _U64), ("wakes", _U64),
         ("frame_out", ctypes.c_uint32), ("fold", ctypes.c_uint32),
-        ("source", WakeSourceRecord),
+        ("source_count", ctypes.c_uint32), ("declined", ctypes.c_uint32),
+        ("sources", WakeSourceRecord * MAX_SOURCES),
     )
 
 
@@ -116,8 +117,10 @@ def _wake_library() -> ctypes.CDLL | None:
     if library is not None:
         library.wake_sizeof_state.restype = ctypes.c_uint64
         library.wake_sizeof_timer.restype = ctypes.c_uint64
+        library.wake_sizeof_source.restype = ctypes.c_uint64
         if (library.wake_sizeof_state() != ctypes.sizeof(WakeState) or
-                library.wake_sizeof_timer() != ctypes.sizeof(WakeTimerRecord)):
+                library.wake_sizeof_timer() != ctypes.sizeof(WakeTimerRecord) or
+                library.wake_sizeof_source() != ctypes.sizeof(WakeSourceRecord)):
             raise RuntimeError("_wake.c and native_wake.py disagree on the layout")
     return library
 
@@ -157,8 +160,8 @@ class NativeWake:
         self._logs: list[Any] = []  # one per timer slot, made at its first hand-over
         self._timers: list[BasicTimer] | None = None  # found at the first sleep
         self._served: list[BasicTimer] = []
-        self._sources: list[ServoDemodulator] | None = None  # found at the first sleep
-        self._source_served: ServoDemodulator | None = None
+        self.sources: list[Any] = []  # other modules' native events (see the module)
+        self._lent: list[Any] = []
         self._backoff = 0  # sleeps left to serve in Python (see BACKOFF_SLEEPS)
         self._kept = (clock_state, cpu.scheduler.sequence_counter, fast_return)
 
@@ -169,18 +172,6 @@ class NativeWake:
     def forget_devices(self) -> None:
         """A device was attached: look for the timers again at the next sleep."""
         self._timers = None
-        self._sources = None
-
-    def _source_candidates(self) -> list[ServoDemodulator]:
-        # A peripheral whose periodic event native code fires (one is served at a time).
-        if self._sources is None:
-            pend = self._cpu.scs.state.pend
-            self._sources = [
-                device for device in self._cpu.bus.devices
-                if isinstance(device, ServoDemodulator) and device.native_turn is not None
-                and (device.irq_line is None or device.irq_line.pend_exception == pend)
-            ][:1]
-        return self._sources
 
     def forget_code(self) -> None:
         """The code changed: a WFI the wake knew of may be gone."""
@@ -202,7 +193,7 @@ class NativeWake:
         if self._backoff:
             self._backoff -= 1
             return False
-        timers, sources = self._candidates(), self._source_candidates()
+        timers, sources = self._candidates(), self.sources
         if not timers and not sources:
             return False
         cpu = self._cpu
@@ -211,8 +202,7 @@ class NativeWake:
             return False
         if not any(head[3] is timer.overflow_event and timer.wake_capable()
                    for timer in timers) and \
-                not any(head[3] is source.wake_event and source.wake_capable()
-                        for source in sources):
+                not any(source.serves(head[3]) for source in sources):
             return False
         if until_cycles is not None and head[0] >= until_cycles:
             return False
@@ -244,8 +234,9 @@ class NativeWake:
         self._fast_return.prepare(False)
         wakes = state.wakes
         outcome = self._run(self._state_pointer)
-        # (A mark the source left to Python, a plant crossing, says nothing of the next.)
-        if state.wakes - wakes < WORTHWHILE_WAKES and not state.source.declined:
+        # (An event a source left to Python, a plant crossing at a servo mark, a full
+        # log, says nothing of the calls that follow.)
+        if state.wakes - wakes < WORTHWHILE_WAKES and not state.declined:
             self._backoff = BACKOFF_SLEEPS
         self._take_back()
         clock = cpu.clock
@@ -299,15 +290,19 @@ class NativeWake:
             served.append(timer)
         state.timer_count = len(served)
         self._served = served
-        state.source.owned = 0
-        for source in self._source_candidates():
-            if source.hand_to_wake(state.source):
-                number = state.source.irq
-                if number >= 0:
-                    state.source.enabled = int(exceptions.is_enabled(number))
-                    state.source.group = exceptions.group_priority(exceptions.priority(number))
-                    state.source.handler = engine.vector(number)
-                self._source_served = source
+        lent: list[Any] = []
+        for source in self.sources[:MAX_SOURCES]:
+            record = state.sources[len(lent)]
+            if not source.hand_over(record):
+                continue
+            number = record.irq
+            if number >= 0:
+                record.enabled = int(exceptions.is_enabled(number))
+                record.group = exceptions.group_priority(exceptions.priority(number))
+                record.handler = engine.vector(number)
+            lent.append(source)
+        state.source_count = len(lent)
+        self._lent = lent
         head = cpu.scheduler.head()
         if head is None:
             state.head_cycle, state.head_priority, state.head_sequence = _NONE, 0, _NONE
@@ -328,9 +323,10 @@ class NativeWake:
         for timer in self._served:
             timer.take_back_from_wake()
         self._served = []
-        source, self._source_served = self._source_served, None
-        if source is not None:
-            source.take_back_from_wake()
+        lent, self._lent = self._lent, []
+        self.state.source_count = 0
+        for source in lent:
+            source.take_back()
 
 
 def native_wake_for(cpu: Any) -> NativeWake | None:

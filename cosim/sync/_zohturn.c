@@ -32,6 +32,7 @@
 #define CR_IE 2u
 #define DAC_FULL_SCALE 4095u
 #define PES_ONE_TRACK 65536.0
+#define ZT_NOT_FIRED (-2)   /* _wake.c's SOURCE_NOT_FIRED */
 
 /* Asks Python for the step of interval h_s in mode `mode` (zt_set_step); 0 when given. */
 typedef int (*zt_fill_fn)(uint32_t mode, double h_s);
@@ -100,6 +101,10 @@ typedef struct {
     int64_t *log_tracks, *log_pes;
     uint64_t log_len, log_cap;
     uint64_t native_marks;
+    /* as the native wake's source (cosim/iss/_wake.c's wake_source points here) */
+    uint64_t wake_cycle, wake_sequence;  /* the next mark's event */
+    uint64_t wake_draws;                 /* sequences drawn while code runs: none */
+    uint32_t wake_held, reserved1;       /* 1 while the wake fires the marks */
 } zt_servo;
 
 uint64_t zt_sizeof_plant(void) { return sizeof(zt_plant); }
@@ -229,24 +234,27 @@ int zt_dac_store(void *state, uint64_t offset, uint64_t value, uint64_t cycle)
     return 0;
 }
 
-/* ServoDemodulator._on_mark at `cycle` (for the native wake): 0 fired (*next_cycle: the
-   next mark's, *pend: the exception to pend or -1), 1 for Python to fire it (nothing
-   touched). */
-int zt_fire_mark(void *state, uint64_t cycle, uint64_t *next_cycle, int32_t *pend)
+/* ServoDemodulator._on_mark at `cycle`, as a source of the native wake (_wake.c's
+   source_fire_fn): the exception it pends, -1 none, or ZT_NOT_FIRED for Python to fire
+   it (nothing touched: a plant crossing on the way, a full log, a position Python
+   reports). The next mark's cycle and sequence are left where the wake reads them. */
+int32_t zt_fire_mark(void *state, uint64_t cycle, uint64_t *sequence_counter,
+                     uint64_t horizon)
 {
     zt_servo *s = state;
     uint32_t *words = s->words;
     uint32_t cr = words[0];
-    *pend = -1;
+    int32_t pend = -1;
+    (void)horizon;
     if (cr & CR_EN) {
         zt_plant *r = s->plant;
         if (s->record && s->log_len >= s->log_cap)
-            return 1;
+            return ZT_NOT_FIRED;
         if (zt_advance(r, cycle) != 0 || !r->y_valid || r->cycles != cycle)
-            return 1;
+            return ZT_NOT_FIRED;
         double position = r->y[s->position_output];
         if (!isfinite(position))
-            return 1;  /* Python raises it */
+            return ZT_NOT_FIRED;  /* Python raises it */
         int64_t track = (int64_t)floor(position + 0.5);
         /* round() to the nearest, ties to even: the default rounding mode */
         int64_t pes = (int64_t)nearbyint((position - (double)track) * PES_ONE_TRACK);
@@ -265,11 +273,12 @@ int zt_fire_mark(void *state, uint64_t cycle, uint64_t *next_cycle, int32_t *pen
         uint32_t sr = words[1];
         words[1] = sr | ((sr & SR_MARK) ? (SR_MARK | SR_OVR) : SR_MARK);
         if ((cr & CR_IE) && s->irq >= 0)
-            *pend = s->irq;
+            pend = s->irq;
     }
     s->count++;
     words[4] = (uint32_t)s->count;
-    *next_cycle = (s->count + 1) * s->period_numerator / s->period_denominator;
+    s->wake_cycle = (s->count + 1) * s->period_numerator / s->period_denominator;
+    s->wake_sequence = (*sequence_counter)++;  /* the reschedule's, as in Python */
     s->native_marks++;
-    return 0;
+    return pend;
 }

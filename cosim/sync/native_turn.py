@@ -27,7 +27,7 @@ import ctypes
 from typing import Any
 
 from cosim.iss.peripherals.dac import Dac
-from cosim.iss.peripherals.servo_demod import ServoDemodulator
+from cosim.iss.peripherals.servo_demod import ServoDemodulator, WakeMarks
 from cosim.sync.native_zoh import NativeZohRunner, turn_library, turn_mode
 from cosim.sync.ports import PlantInputPort, PlantOutputPort
 
@@ -59,11 +59,14 @@ class TurnServo(ctypes.Structure):
         ("log_cycles", ctypes.POINTER(_u64)), ("log_positions", ctypes.POINTER(_f64)),
         ("log_tracks", ctypes.POINTER(_i64)), ("log_pes", ctypes.POINTER(_i64)),
         ("log_len", _u64), ("log_cap", _u64), ("native_marks", _u64),
+        ("wake_cycle", _u64), ("wake_sequence", _u64), ("wake_draws", _u64),
+        ("wake_held", _u32), ("reserved1", _u32),
     )
 
 
 class NativeMark:
-    """A servo demodulator's marks fired in C (``ServoDemodulator.native_turn``)."""
+    """A servo demodulator's marks fired in C (``ServoDemodulator.native_turn``), and the
+    native wake's source of them (in ``NativeWake.sources``)."""
 
     def __init__(self, library: ctypes.CDLL, servo: ServoDemodulator,
                  runner: NativeZohRunner, position_output: int) -> None:
@@ -83,30 +86,57 @@ class NativeMark:
         record.log_tracks = ctypes.cast(self._logs[2], ctypes.POINTER(_i64))
         record.log_pes = ctypes.cast(self._logs[3], ctypes.POINTER(_i64))
         record.log_cap = LOG_ITEMS
-        self.state_address = ctypes.addressof(record)
-        self.fire_address = ctypes.cast(library.zt_fire_mark, ctypes.c_void_p).value
+        self._state_address = base = ctypes.addressof(record)
+        self._fire_address = ctypes.cast(library.zt_fire_mark, ctypes.c_void_p).value
+        self._addresses = tuple(base + getattr(TurnServo, name).offset
+                                for name in ("wake_cycle", "wake_sequence", "wake_draws",
+                                             "wake_held"))
+        self._servo = servo
         self._runner = runner
 
     def usable(self) -> bool:
         """Whether C may fire the marks now (the runner still holds the plant in C)."""
         return self._runner.is_native
 
-    def hand_over(self, count: int, track: int, pes: int, keep_samples: bool) -> None:
-        """The servo's count, last latch and whether it keeps samples, for C to go on
-        from."""
-        record = self.record
-        record.count, record.track, record.pes, record.log_len = count, track, pes, 0
-        record.record = int(keep_samples)
+    # --- the native wake's source ---------------------------------------------------
 
-    def take_back(self) -> tuple[int, int, int, list[tuple[int, float, int, int]]]:
-        """(count, TRACK, PES, samples as (cycle, position, track, pes)) as C left them."""
+    def serves(self, event: Any) -> bool:
+        """Whether ``event`` is the servo's next mark, which the wake can fire."""
+        servo = self._servo
+        return event is servo.wake_event and servo.wake_capable()
+
+    def hand_over(self, source: Any) -> bool:
+        """Lend the marks to the wake, in ``source`` (a WakeSourceRecord): C goes on from
+        the servo's count and last latch; False when it cannot now."""
+        servo = self._servo
+        event = servo.hand_to_wake()
+        if event is None:
+            return False
         record = self.record
+        record.count, record.track, record.pes = servo.count, servo.track, servo.pes
+        record.log_len, record.record = 0, int(servo.record)
+        record.wake_cycle, record.wake_sequence = event
+        record.wake_held = 1
+        source.record, source.fire = self._state_address, self._fire_address
+        source.cycle, source.sequence, source.draws, source.owned = self._addresses
+        source.quiet, source.irq = 0, record.irq
+        return True
+
+    def take_back(self) -> None:
+        """Fold in the marks the wake fired, and put the next mark back."""
+        self._servo.take_back_from_wake()
+
+    def marks_fired(self) -> WakeMarks:
+        """What C did since the hand-over (for the servo's take-back); C fires no more."""
+        record = self.record
+        record.wake_held = 0
         count = int(record.log_len)
         record.log_len = 0
         cycles, positions, tracks, pes = self._logs
         samples = list(zip(cycles[:count], positions[:count], tracks[:count], pes[:count],
                            strict=True))
-        return int(record.count), int(record.track), int(record.pes), samples
+        return WakeMarks(int(record.count), int(record.track), int(record.pes), samples,
+                         int(record.wake_cycle), int(record.wake_sequence))
 
 
 def native_dac(library: ctypes.CDLL, dac: Dac, runner: NativeZohRunner,
@@ -141,6 +171,8 @@ def native_turn_for(simulation: Any) -> list[Any]:
         return []
     made: list[Any] = []
     timed = simulation.timed_writes
+    # The wake fires a servo's marks when its interrupt pends into this CPU's NVIC.
+    wake, pend = simulation.cpu.wake, simulation.cpu.scs.state.pend
     for device in simulation.devices.values():
         sink = getattr(device, "sink", None)
         if timed is not None and isinstance(sink, PlantInputPort) and \
@@ -159,8 +191,9 @@ def native_turn_for(simulation: Any) -> list[Any]:
                 mark = NativeMark(library, device, runner, source.index)
                 device.native_turn = mark
                 made.append(mark)
+                if wake is not None and (device.irq_line is None or
+                                         device.irq_line.pend_exception == pend):
+                    wake.sources.append(mark)
     if made:
         simulation.cpu.mmio.forget_routes()
-        if simulation.cpu.wake is not None:
-            simulation.cpu.wake.forget_devices()
     return made

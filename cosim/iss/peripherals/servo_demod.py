@@ -102,6 +102,19 @@ class ServoSample(NamedTuple):
     pes: int
 
 
+class WakeMarks(NamedTuple):
+    """What the native wake did with the marks it fired: the marks since reset and the
+    last latch (TRACK, PES) it leaves, the samples (cycle, position, track, pes) it took,
+    and the next mark's event (cycle, sequence)."""
+
+    mark_count: int
+    track: int
+    pes: int
+    samples: list[tuple[int, float, int, int]]
+    next_cycle: int
+    next_sequence: int
+
+
 def latch(position_tracks: float) -> tuple[int, int]:
     """(TRACK, PES) for a head position in tracks: nearest centre and 16.16 error."""
     track = math.floor(position_tracks + 0.5)
@@ -135,9 +148,9 @@ class ServoDemodulator(RegisterDevice):
         self.samples: list[ServoSample] = []
         self._next: ScheduledEvent | None = None
         # The native mark (cosim.sync.native_turn), for the native wake to fire in C: an
-        # object with fire_address, state_address, hand_over() and take_back(); None: none.
+        # object whose marks_fired() returns the WakeMarks C fired; None: none.
         self.native_turn: Any = None
-        self._wake: Any = None  # the wake's source record while it fires the marks
+        self._wake = False  # True while the native wake fires the marks
         self._withdrawn_head = False
         self.registers = ServoRegisters(window=base & (PAGE_BYTES - 1))
         self._words = self.registers.words
@@ -208,52 +221,42 @@ class ServoDemodulator(RegisterDevice):
     @property
     def wake_event(self) -> ScheduledEvent | None:
         """The next mark's scheduled event (None while the native wake fires them)."""
-        return self._next if self._wake is None else None
+        return None if self._wake else self._next
 
     def wake_capable(self) -> bool:
         """Whether the native wake could fire the next mark as :meth:`_on_mark` would: a
         native mark is attached and the mark is scheduled."""
         event = self._next
-        return (self.native_turn is not None and self._wake is None and event is not None
+        return (self.native_turn is not None and not self._wake and event is not None
                 and not event.cancelled and event.priority == 0 and self.native_turn.usable())
 
-    def hand_to_wake(self, record: Any) -> bool:
-        """Let the native wake fire the marks from now on (``record``: its source record,
-        filled with the event, the exception a mark pends and the C function), and
-        withdraw the next mark from the scheduler; False when it cannot."""
+    def hand_to_wake(self) -> tuple[int, int] | None:
+        """Let the native wake fire the marks from now on: the next mark is withdrawn
+        from the scheduler, and its (cycle, sequence) returned; None when it cannot."""
         if not self.wake_capable():
-            return False
+            return None
         event = self._next
         assert event is not None
-        turn = self.native_turn
-        turn.hand_over(self.count, self.track, self.pes, self.record)
-        irq = self._irq
-        record.owned = 1
-        record.irq = 16 + irq.number if irq is not None else -1
-        record.next_cycle, record.next_sequence = event.cycle, event.sequence
-        record.state, record.fire = turn.state_address, turn.fire_address
         self._withdrawn_head = self._scheduler.withdraw(event)
-        self._wake = record
-        return True
+        self._wake = True
+        return event.cycle, event.sequence
 
     def take_back_from_wake(self) -> None:
         """Fire the marks in Python again: fold in what the wake did (the count, the last
         latch, the samples) and put the next mark, as the wake planned it, back."""
-        record = self._wake
-        if record is None:
+        if not self._wake:
             return
-        self._wake = None
-        record.owned = 0
-        self.count, self.track, self.pes, samples = self.native_turn.take_back()
+        self._wake = False
+        fired: WakeMarks = self.native_turn.marks_fired()
+        self.count, self.track, self.pes = fired.mark_count, fired.track, fired.pes
         if self.record:
-            self.samples += map(ServoSample._make, samples)
+            self.samples += map(ServoSample._make, fired.samples)
         event = self._next
         if event is not None and self._withdrawn_head:
-            self._next = self._scheduler.restore(event, record.next_cycle,
-                                                 record.next_sequence)
+            self._next = self._scheduler.restore(event, fired.next_cycle, fired.next_sequence)
         else:
             self._next = self._scheduler.schedule_drawn(
-                record.next_cycle, record.next_sequence, self._on_mark, self._event_name)
+                fired.next_cycle, fired.next_sequence, self._on_mark, self._event_name)
 
     def reset(self) -> None:
         """No marks seen, flags clear; the next mark one period after cycle 0."""
