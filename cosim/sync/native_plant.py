@@ -30,6 +30,7 @@ from cosim.iss.fast_return import FASTIO_ENV_VAR
 from cosim.iss.scheduler import CycleScheduler
 from cosim.iss.unicorn_calls import native_helper
 from cosim.switches import OFF_VALUES, switch_value
+from cosim.sync.native_runner import NativeRunner
 from cosim.sync.plant_runner import PlantRunner
 
 MAX_STATES, MAX_INPUTS, MAX_OUTPUTS = 16, 8, 16  # as _fastio.c's FIO_MAX_*
@@ -150,7 +151,7 @@ class _Listeners(list[Callable[[int], None]]):
         self._changed()
 
 
-class NativeLinearRunner(PlantRunner):
+class NativeLinearRunner(NativeRunner):
     """A PlantRunner whose state x, inputs u and time (cycles) live in the native module.
 
     Same interface and behaviour as PlantRunner for the plants
@@ -204,22 +205,6 @@ class NativeLinearRunner(PlantRunner):
                         "cycles": cycles, "time_s": cycles / self._clock_hz,
                         "syncs": int(self.native.syncs)}
         self._update_plant_ok()
-
-    @property
-    def plant(self) -> Any:
-        """The plant (another one than the native plant moves the runner to Python)."""
-        return self._plant
-
-    @plant.setter
-    def plant(self, plant: Any) -> None:
-        self._plant = plant
-        if plant is not getattr(self, "_native_plant", plant):
-            self._to_python()
-
-    def connect_event(self, name: str, sink: Callable[[int, bool], None]) -> None:
-        """Call ``sink(cycle, level)`` at each crossing of plant event ``name``."""
-        self._to_python()
-        super().connect_event(name, sink)
 
     def __del__(self) -> None:
         library = getattr(self, "_lib", None)
@@ -278,20 +263,6 @@ class NativeLinearRunner(PlantRunner):
             self.native.u[k] = float(values[k])
 
     @property
-    def cycles(self) -> int:
-        """The committed instant, in cycles."""
-        if self._python is not None:
-            return int(self._python["cycles"])
-        return int(self.native.cycles)
-
-    @cycles.setter
-    def cycles(self, value: int) -> None:
-        if self._python is not None:
-            self._python["cycles"] = value
-            return
-        self.native.cycles = value
-
-    @property
     def time_s(self) -> float:
         """The committed instant, in seconds (mid-interval at an event, in Python)."""
         if self._python is not None:
@@ -303,20 +274,6 @@ class NativeLinearRunner(PlantRunner):
         if self._python is not None:
             self._python["time_s"] = value
         # (natively it is derived from cycles, which reset and advance_to set)
-
-    @property
-    def syncs(self) -> int:
-        """Synchronisations so far (native and Python)."""
-        if self._python is not None:
-            return int(self._python["syncs"])
-        return int(self.native.syncs)
-
-    @syncs.setter
-    def syncs(self, value: int) -> None:
-        if self._python is not None:
-            self._python["syncs"] = value
-            return
-        self.native.syncs = value
 
     # --- advancing ------------------------------------------------------------------
 

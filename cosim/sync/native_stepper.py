@@ -34,7 +34,8 @@ from cosim.iss.scheduler import CycleScheduler
 from cosim.iss.unicorn_calls import native_helper
 from cosim.switches import OFF_VALUES, switch_value
 from cosim.sync.native_plant import _Listeners
-from cosim.sync.plant_runner import PlantEventRecord, PlantRunner
+from cosim.sync.native_runner import NativeRunner
+from cosim.sync.plant_runner import PlantEventRecord
 
 ENV_VAR = "COSIM_FASTGPIO"
 STATES, OUTPUTS = 4, 6  # as _fastgpio.c's FG_STATES, FG_OUTPUTS
@@ -106,7 +107,7 @@ def native_stepper_eligible(plant: Any, solver: Any) -> bool:
             and len(plant.events()) in (0, 2))
 
 
-class NativeStepperRunner(PlantRunner):
+class NativeStepperRunner(NativeRunner):
     """A PlantRunner whose stepper state, inputs, mode and time live in ``_fastgpio.c``.
 
     Same interface and behaviour as PlantRunner on the adaptive DOPRI5; ``native`` is the
@@ -182,35 +183,6 @@ class NativeStepperRunner(PlantRunner):
         for port in self.ports:
             port.update_native()
 
-    @property
-    def plant(self) -> Any:
-        """The plant (another one than the native plant moves the runner to Python)."""
-        return self._plant
-
-    @plant.setter
-    def plant(self, plant: Any) -> None:
-        native_plant = getattr(self, "_native_plant", plant)
-        if plant is not native_plant:
-            self._to_python()
-        self._plant = plant
-
-    @property
-    def solver(self) -> Any:
-        """The solver (another one than the runner was built for moves it to Python)."""
-        return self._solver
-
-    @solver.setter
-    def solver(self, solver: Any) -> None:
-        built_for = getattr(self, "_native_solver", None)
-        if built_for is not None and solver is not built_for:
-            self._to_python()
-        PlantRunner.solver.fset(self, solver)  # type: ignore[attr-defined]
-
-    def connect_event(self, name: str, sink: Any) -> None:
-        """Call ``sink(cycle, level)`` at each crossing of plant event ``name``."""
-        self._to_python()
-        super().connect_event(name, sink)
-
     def reset(self) -> None:
         """Initial state and modes, inputs zero, time zero."""
         if self._python is not None:
@@ -270,20 +242,6 @@ class NativeStepperRunner(PlantRunner):
             self.native.u[:] = [float(v) for v in np.asarray(value, dtype=float)]
 
     @property
-    def cycles(self) -> int:
-        """The committed instant, in cycles."""
-        if self._python is not None:
-            return int(self._python["cycles"])
-        return int(self.native.cycles)
-
-    @cycles.setter
-    def cycles(self, value: int) -> None:
-        if self._python is not None:
-            self._python["cycles"] = value
-        else:
-            self.native.cycles = value
-
-    @property
     def time_s(self) -> float:
         """The committed instant, in seconds."""
         if self._python is not None:
@@ -296,20 +254,6 @@ class NativeStepperRunner(PlantRunner):
             self._python["time_s"] = value
         else:
             self.native.time_s = value
-
-    @property
-    def syncs(self) -> int:
-        """Synchronisations so far (native and Python)."""
-        if self._python is not None:
-            return int(self._python["syncs"])
-        return int(self.native.syncs)
-
-    @syncs.setter
-    def syncs(self, value: int) -> None:
-        if self._python is not None:
-            self._python["syncs"] = value
-        else:
-            self.native.syncs = value
 
     @property
     def events(self) -> list[PlantEventRecord]:

@@ -37,7 +37,7 @@ from cosim.iss.scheduler import CycleScheduler
 from cosim.iss.unicorn_calls import native_helper
 from cosim.switches import OFF_VALUES, switch_value
 from cosim.sync.native_plant import _Listeners
-from cosim.sync.plant_runner import PlantRunner
+from cosim.sync.native_runner import NativeRunner
 
 ENV_VAR = "COSIM_NATIVE_TURN"
 MAX_OUTPUTS = 64  # as zoh_step.h's ZS_MAX_OUTPUTS
@@ -174,7 +174,7 @@ class _FoldingListeners(_Listeners):
         super().clear()
 
 
-class NativeZohRunner(PlantRunner):
+class NativeZohRunner(NativeRunner):
     """A PlantRunner whose state, inputs and time live in ``native`` (a ZohTurnPlant).
 
     Same interface and results as PlantRunner for the plants :func:`native_zoh_eligible`
@@ -263,34 +263,6 @@ class NativeZohRunner(PlantRunner):
                         "outputs": list(native.y[: self._p]) if native.y_valid else None}
         native.ok = 0
 
-    @property
-    def plant(self) -> Any:
-        """The plant (another one than the native plant moves the runner to Python)."""
-        return self._plant
-
-    @plant.setter
-    def plant(self, plant: Any) -> None:
-        if plant is not getattr(self, "_native_plant", plant):
-            self._to_python()
-        self._plant = plant
-
-    @property
-    def solver(self) -> Any:
-        """The solver (another one than the runner was built for moves it to Python)."""
-        return self._solver
-
-    @solver.setter
-    def solver(self, solver: Any) -> None:
-        built_for = getattr(self, "_native_solver", None)
-        if built_for is not None and solver is not built_for:
-            self._to_python()
-        PlantRunner.solver.fset(self, solver)  # type: ignore[attr-defined]
-
-    def connect_event(self, name: str, sink: Any) -> None:
-        """Call ``sink(cycle, level)`` at each crossing of plant event ``name``."""
-        self._to_python()
-        super().connect_event(name, sink)
-
     def reset(self) -> None:
         """Initial state and modes, inputs zero, time zero."""
         self.native.log_len = 0
@@ -331,20 +303,6 @@ class NativeZohRunner(PlantRunner):
         self.native.u[: self._m] = np.asarray(value, dtype=float).tolist()
 
     @property
-    def cycles(self) -> int:
-        """The committed instant, in cycles."""
-        if self._python is not None:
-            return int(self._python["cycles"])
-        return int(self.native.cycles)
-
-    @cycles.setter
-    def cycles(self, value: int) -> None:
-        if self._python is not None:
-            self._python["cycles"] = value
-            return
-        self.native.cycles = value
-
-    @property
     def time_s(self) -> float:
         """The committed instant, in seconds (mid-interval at an event, in Python)."""
         if self._python is not None:
@@ -357,20 +315,6 @@ class NativeZohRunner(PlantRunner):
             self._python["time_s"] = value
             return
         self.native.time_s = value
-
-    @property
-    def syncs(self) -> int:
-        """Synchronisations so far (native and Python)."""
-        if self._python is not None:
-            return int(self._python["syncs"])
-        return int(self.native.syncs)
-
-    @syncs.setter
-    def syncs(self, value: int) -> None:
-        if self._python is not None:
-            self._python["syncs"] = value
-            return
-        self.native.syncs = value
 
     @property
     def _output_values(self) -> list[float] | None:
