@@ -19,10 +19,10 @@ replays the exception log: the wake returns to Python each time the log fills.
 
 Other modules' native events join through :attr:`NativeWake.sources` (a timer's compare
 match planned in C, a UART's frame end, the trace's periodic samples, a servo
-demodulator's mark with the disk plant held in C): each source says which scheduled event
-it can serve (``serves(event)``), lends it for a call (``hand_over(record)`` fills a
-:class:`WakeSourceRecord` and withdraws the event; False: not now) and takes it back
-(``take_back()``, folding in what C did).
+demodulator's mark with the disk plant held in C). Each source has a ``name``, says which
+scheduled event it can serve (``serves(event)``), lends it for a call (``hand_over(record)``
+fills a :class:`WakeSourceRecord` and withdraws the event; False: not now) and takes it
+back (``take_back()``, folding in what C did).
 """
 
 from __future__ import annotations
@@ -75,6 +75,19 @@ class WakeSourceRecord(ctypes.Structure):
         ("quiet", ctypes.c_uint32), ("irq", ctypes.c_int32), ("enabled", ctypes.c_uint32),
         ("group", ctypes.c_int32), ("handler", ctypes.c_uint32), ("reserved", ctypes.c_uint32),
     )
+
+    def lend(self, record: ctypes.Structure, fire: int, fields: tuple[str, str, str, str],
+             irq: int, *, quiet: bool = False) -> None:
+        """Point the wake at the event a module's C ``record`` keeps: ``fire`` (its
+        function's address); ``fields``, the names of the record's fields holding the
+        next event's cycle and sequence, the sequences the module draws while code runs
+        and whether it still lends the event; ``irq``, the exception a fire may pend
+        (-1: none); ``quiet``, whether the event wakes no core."""
+        base, kind = ctypes.addressof(record), type(record)
+        self.record, self.fire = base, fire
+        self.cycle, self.sequence, self.draws, self.owned = (
+            base + getattr(kind, name).offset for name in fields)
+        self.quiet, self.irq = int(quiet), irq
 
 
 class WakeState(ctypes.Structure):

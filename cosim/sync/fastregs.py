@@ -22,13 +22,14 @@ earlier) before it answers any question; a nearer match lowers the running deadl
 to Python.
 
 The match itself can be fired by the native wake (:mod:`cosim.iss.native_wake`, one of its
-sources): :class:`AlarmSource` lends it, with SR, for a call, and C sets CC1IF and pends
+sources): a :class:`LentEvent` lends it, with SR, for a call, and C sets CC1IF and pends
 the interrupt as ``BasicTimer._on_match`` does (``COSIM_WAKE_ALARM=0``: Python fires it).
 """
 
 from __future__ import annotations
 
 import ctypes
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -100,66 +101,34 @@ def alarm_enabled() -> bool:
     return switch_on(ALARM_ENV_VAR)
 
 
-class AlarmSource:
-    """A timer's compare match, lent to the native wake (its ``sources``) while CCR1 is
-    served in C: the wake fires it with ``fr_alarm_fire``."""
+class LentEvent:
+    """A device's event that ``_fastregs.c`` keeps and fires, lent to the native wake (its
+    ``sources``): a timer's compare match (``fr_alarm_fire``), a UART's frame end
+    (``fr_uart_tx_fire``; Python hands the frames to the sinks after)."""
 
-    def __init__(self, timer: BasicTimer, record: TimerMirror, fire: int) -> None:
-        self._timer, self._record, self._fire = timer, record, fire
-        self._log = (_u64 * MATCH_LOG)()
-        record.match_log = ctypes.cast(self._log, ctypes.POINTER(_u64))
-        record.match_log_cap = MATCH_LOG
-        base = ctypes.addressof(record)
-        self._addresses = tuple(base + getattr(TimerMirror, name).offset
-                                for name in ("wake_cycle", "match_sequence", "draws",
-                                             "wake_held"))
+    def __init__(self, name: str, record: ctypes.Structure, fire: int,
+                 fields: tuple[str, str, str, str], current: Callable[[], Any],
+                 lend: Callable[[], int | None], take_back: Callable[[], None]) -> None:
+        self.name = name
+        self._record, self._fire, self._fields = record, fire, fields
+        self._current, self._lend, self._take_back = current, lend, take_back
 
     def serves(self, event: Any) -> bool:
-        """Whether ``event`` is the timer's match, which the wake can fire."""
-        return self._timer.match_event is event
+        """Whether ``event`` is the device's, which the wake can fire."""
+        return self._current() is event
 
     def hand_over(self, source: Any) -> bool:
-        """Lend the match (if any) and SR to the wake, in ``source`` (a WakeSourceRecord)."""
-        irq = self._timer.lend_alarm()
+        """Lend the event to the wake, in ``source`` (a WakeSourceRecord); False when the
+        device cannot now."""
+        irq = self._lend()
         if irq is None:
             return False
-        source.record, source.fire = ctypes.addressof(self._record), self._fire
-        source.cycle, source.sequence, source.draws, source.owned = self._addresses
-        source.quiet, source.irq = 0, irq
+        source.lend(self._record, self._fire, self._fields, irq)
         return True
 
     def take_back(self) -> None:
-        """Fold in the matches the wake fired, SR and the match it leaves."""
-        self._timer.take_alarm_back()
-
-
-class UartTxSource:
-    """A UART's transmit frame end, lent to the native wake (its ``sources``): the wake
-    completes frames with ``fr_uart_tx_fire`` and Python hands them to the sinks after."""
-
-    def __init__(self, uart: Uart, record: UartMirror, fire: int) -> None:
-        self._uart, self._record, self._fire = uart, record, fire
-        base = ctypes.addressof(record)
-        self._addresses = tuple(base + getattr(UartMirror, name).offset
-                                for name in ("tx_cycle", "tx_sequence", "draws", "wake_held"))
-
-    def serves(self, event: Any) -> bool:
-        """Whether ``event`` is the UART's frame end, which the wake can complete."""
-        return self._uart.tx_event is event
-
-    def hand_over(self, source: Any) -> bool:
-        """Lend the frame end to the wake, in ``source`` (a WakeSourceRecord)."""
-        irq = self._uart.lend_tx()
-        if irq is None:
-            return False
-        source.record, source.fire = ctypes.addressof(self._record), self._fire
-        source.cycle, source.sequence, source.draws, source.owned = self._addresses
-        source.quiet, source.irq = 0, irq
-        return True
-
-    def take_back(self) -> None:
-        """Hand the frames the wake completed to the sinks; the next frame end back."""
-        self._uart.take_tx_back()
+        """Fold in what the wake did, and take the event back."""
+        self._take_back()
 
 
 def fastregs_library() -> ctypes.CDLL | None:
@@ -215,8 +184,15 @@ class FastRegisters:
         wake, line = getattr(cpu, "wake", None), timer.irq_line
         if wake is not None and switch_on(WAKE_ALARM_ENV_VAR) and \
                 (line is None or line.pend_exception == cpu.scs.state.pend):
+            log = (_u64 * MATCH_LOG)()
+            record.match_log = ctypes.cast(log, ctypes.POINTER(_u64))
+            record.match_log_cap = MATCH_LOG
+            self._kept.append(log)
             fire = ctypes.cast(self._lib.fr_alarm_fire, ctypes.c_void_p).value or 0
-            wake.sources.append(AlarmSource(timer, record, fire))
+            wake.sources.append(LentEvent(
+                f"{timer.name} compare match", record, fire,
+                ("wake_cycle", "match_sequence", "draws", "wake_held"),
+                lambda: timer.match_event, timer.lend_alarm, timer.take_alarm_back))
 
     def _adopt(self) -> None:
         flag = self._adopt_flag
@@ -251,7 +227,10 @@ class FastRegisters:
             if wake is not None and switch_on(WAKE_UART_ENV_VAR) and \
                     (line is None or line.pend_exception == cpu.scs.state.pend):
                 fire = ctypes.cast(self._lib.fr_uart_tx_fire, ctypes.c_void_p).value or 0
-                wake.sources.append(UartTxSource(device, uart, fire))
+                wake.sources.append(LentEvent(
+                    f"{device.name} frame end", uart, fire,
+                    ("tx_cycle", "tx_sequence", "draws", "wake_held"),
+                    lambda: device.tx_event, device.lend_tx, device.take_tx_back))
             return True
         return False
 

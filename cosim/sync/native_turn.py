@@ -86,11 +86,8 @@ class NativeMark:
         record.log_tracks = ctypes.cast(self._logs[2], ctypes.POINTER(_i64))
         record.log_pes = ctypes.cast(self._logs[3], ctypes.POINTER(_i64))
         record.log_cap = LOG_ITEMS
-        self._state_address = base = ctypes.addressof(record)
-        self._fire_address = ctypes.cast(library.zt_fire_mark, ctypes.c_void_p).value
-        self._addresses = tuple(base + getattr(TurnServo, name).offset
-                                for name in ("wake_cycle", "wake_sequence", "wake_draws",
-                                             "wake_held"))
+        self._fire_address = ctypes.cast(library.zt_fire_mark, ctypes.c_void_p).value or 0
+        self.name = f"{servo.name} marks"
         self._servo = servo
         self._runner = runner
 
@@ -117,9 +114,8 @@ class NativeMark:
         record.log_len, record.record = 0, int(servo.record)
         record.wake_cycle, record.wake_sequence = event
         record.wake_held = 1
-        source.record, source.fire = self._state_address, self._fire_address
-        source.cycle, source.sequence, source.draws, source.owned = self._addresses
-        source.quiet, source.irq = 0, record.irq
+        source.lend(record, self._fire_address,
+                    ("wake_cycle", "wake_sequence", "wake_draws", "wake_held"), record.irq)
         return True
 
     def take_back(self) -> None:

@@ -44,6 +44,8 @@ from cosim.sync.recording import Recorder
 WAKE_SAMPLES_ENV_VAR = "COSIM_WAKE_SAMPLES"  # "0": no samples in the native wake
 _u64 = ctypes.c_uint64
 _SAMPLE = ctypes.CFUNCTYPE(ctypes.c_int32, ctypes.c_uint64, ctypes.c_uint64)
+# SampleTickRecord's fields the wake reads: the next tick's cycle and sequence, draws, held
+_SOURCE_FIELDS = ("next_cycle", "next_sequence", "draws", "owned")
 
 
 class SampleTickRecord(ctypes.Structure):
@@ -144,14 +146,12 @@ class SampleSource:
     the ticks it reaches while the core sleeps, each recorded by :meth:`Recorder.sample`."""
 
     def __init__(self, sampler: PeriodicSampler, library: ctypes.CDLL) -> None:
+        self.name = "trace samples"
         self._sampler = sampler
         self._record = record = SampleTickRecord(period_cycles=sampler._period)
         self._callback = _SAMPLE(self._sample)
         record.sample = ctypes.cast(self._callback, ctypes.c_void_p).value
         self._fire = ctypes.cast(library.st_fire, ctypes.c_void_p).value or 0
-        base = ctypes.addressof(record)
-        self._addresses = tuple(base + getattr(SampleTickRecord, name).offset
-                                for name in ("next_cycle", "next_sequence", "draws", "owned"))
         self._event: ScheduledEvent | None = None
         self._popped = False
         self._error: BaseException | None = None
@@ -190,9 +190,7 @@ class SampleSource:
         record.hold = int(sampler.skip_while_asleep)
         self._event, self._popped = event, sampler._scheduler.withdraw(event)
         sampler._event = None
-        source.record, source.fire = ctypes.addressof(record), self._fire
-        source.cycle, source.sequence, source.draws, source.owned = self._addresses
-        source.quiet, source.irq = int(event.quiet), -1
+        source.lend(record, self._fire, _SOURCE_FIELDS, -1, quiet=event.quiet)
         return True
 
     def take_back(self) -> None:

@@ -73,10 +73,10 @@ def test_the_wake_firing_matches_samples_and_frames_gives_the_python_run(
     wake = native.simulation.cpu.wake
     assert wake is not None and python.simulation.cpu.wake is not None
     assert not python.simulation.cpu.wake.sources
-    kinds = {type(source).__name__ for source in wake.sources}
-    assert ("AlarmSource" in kinds) == (wake_alarm == "1")
-    assert ("SampleSource" in kinds) == (wake_samples == "1")
-    assert ("UartTxSource" in kinds) == (wake_uart == "1")
+    names = {source.name for source in wake.sources}
+    assert ("TIM1 compare match" in names) == (wake_alarm == "1")
+    assert ("trace samples" in names) == (wake_samples == "1")
+    assert ("UART0 frame end" in names) == (wake_uart == "1")
     if wake_alarm == wake_samples == wake_uart == "1":
         assert wake.wakes() > 3000   # nearly every interrupt of the run
     assert wake.wakes() > (1000 if wake_samples == "1" else 200) if wake_alarm == "1" else True
