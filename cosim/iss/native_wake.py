@@ -251,7 +251,10 @@ class NativeWake:
         # log, says nothing of the calls that follow.)
         if state.wakes - wakes < WORTHWHILE_WAKES and not state.declined:
             self._backoff = BACKOFF_SLEEPS
-        self._take_back()
+        # A source's error (a trace sample's callback raised) is raised once everything
+        # the call did is Python's again: every source taken back, the sleep counted, the
+        # exceptions pended, so a caller that goes on loses none of it.
+        source_error = self._take_back()
         clock = cpu.clock
         clock.sleep_cycles += state.sleep_cycles
         state.sleep_cycles = 0
@@ -260,6 +263,8 @@ class NativeWake:
             for k in range(state.pended_count):
                 exceptions.pend(state.pended[k])
             state.pended_count = 0
+            if source_error is not None:
+                raise source_error
             # (A callback's error stops its run at the access, which is no WFI: none is
             # expected here, but one would be raised as after any run, with the
             # overflows already fired pended, so a caller that goes on loses none.)
@@ -269,6 +274,8 @@ class NativeWake:
             cpu.callbacks.raise_error()  # (the exception log applied first)
             return None
         cpu.sleeping, cpu._sleep_pc = False, None
+        if source_error is not None:
+            raise source_error
         error: UcError | None = None
         try:
             if state.run_status:
@@ -282,19 +289,24 @@ class NativeWake:
             error = raised
         return int(state.run_target), int(state.run_pc), error
 
+    def _describe_exception(self, record: Any) -> None:
+        # What _wake.c's take() needs of the exception a timer or source pends: whether
+        # it is enabled, its group priority and its vector.
+        number = record.irq
+        if number >= 0:
+            exceptions = self._cpu.scs.state
+            record.enabled = int(exceptions.is_enabled(number))
+            record.group = exceptions.group_priority(exceptions.priority(number))
+            record.handler = self._cpu.engine.vector(number)
+
     def _hand_over(self) -> None:
         cpu, state = self._cpu, self.state
-        exceptions, engine = cpu.scs.state, cpu.engine
         served: list[BasicTimer] = []
         for timer in self._candidates():
             record = state.timers[len(served)]
             if not timer.hand_to_wake(record):
                 continue
-            number = record.irq
-            if number >= 0:
-                record.enabled = int(exceptions.is_enabled(number))
-                record.group = exceptions.group_priority(exceptions.priority(number))
-                record.handler = engine.vector(number)
+            self._describe_exception(record)
             record.pending_clear = _field(timer.native, "pending_clear")
             if len(self._logs) == len(served):
                 self._logs.append((_U64 * LOG_CYCLES)())
@@ -308,11 +320,7 @@ class NativeWake:
             record = state.sources[len(lent)]
             if not source.hand_over(record):
                 continue
-            number = record.irq
-            if number >= 0:
-                record.enabled = int(exceptions.is_enabled(number))
-                record.group = exceptions.group_priority(exceptions.priority(number))
-                record.handler = engine.vector(number)
+            self._describe_exception(record)
             lent.append(source)
         state.source_count = len(lent)
         self._lent = lent
@@ -332,14 +340,21 @@ class NativeWake:
             state.due_cycle = state.due_sequence = state.due_pending = None
             state.complete_due = state.due_state = None
 
-    def _take_back(self) -> None:
+    def _take_back(self) -> BaseException | None:
+        """Take every timer and source back (all of them, also after one raised); the
+        first error raised."""
         for timer in self._served:
             timer.take_back_from_wake()
         self._served = []
         lent, self._lent = self._lent, []
         self.state.source_count = 0
+        error: BaseException | None = None
         for source in lent:
-            source.take_back()
+            try:
+                source.take_back()
+            except BaseException as raised:
+                error = error or raised
+        return error
 
 
 def native_wake_for(cpu: Any) -> NativeWake | None:

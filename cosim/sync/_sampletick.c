@@ -5,18 +5,23 @@
  * guest memory, which nothing has changed since the tick, because the core slept), and
  * the next tick is planned with a sequence drawn as CycleScheduler.reschedule draws it.
  *
- * As PeriodicSampler._fire does, the ticks before the next thing planned (the horizon the
- * wake passes: no code runs before it, so memory stays as it is) are recorded by the same
- * call, and the event goes to the last tick short of the horizon. Plain shared library
- * loaded with ctypes. Integer cycles; no wall clock.
+ * As PeriodicSampler._fire does, a tick that finds nothing planned for two periods or
+ * more (the horizon the wake passes) holds the ticks up to the last one short of it, and
+ * the event goes to that last tick: firmware memory cannot change before the horizon but
+ * by code that an interrupt pended in this same turn runs, and the held ticks are recorded
+ * later, with memory as it is then (at the next tick, or by Python when the wake hands the
+ * sampler back, from the range left here), exactly as Python records them. Plain shared
+ * library loaded with ctypes. Integer cycles; no wall clock.
  */
 #include <stdint.h>
 
 #define ST_SOURCE_NOTHING (-1)      /* _wake.c's source results */
 #define ST_SOURCE_FIRED_STOP (-3)
+#define ST_NONE UINT64_MAX
 
-/* Records `ticks` samples from `cycle` on, one period apart: 0, or nonzero: it raised. */
-typedef int32_t (*st_sample_fn)(uint64_t cycle, uint64_t ticks);
+/* Records the `held` ticks from `held_from` on (one period apart), then the sample at
+   `cycle`: 0, or nonzero: it raised. */
+typedef int32_t (*st_sample_fn)(uint64_t held_from, uint64_t held, uint64_t cycle);
 
 /* Mirrored by SampleTickRecord in sampling.py. */
 typedef struct {
@@ -24,7 +29,8 @@ typedef struct {
     uint64_t period_cycles;
     uint64_t draws;                      /* always 0: ticks draw only while the core sleeps */
     uint32_t owned, failed;              /* lent to the wake; the callback raised */
-    uint32_t hold, reserved;             /* record the ticks up to the horizon at once */
+    uint32_t hold, reserved;             /* hold ticks while nothing is planned */
+    uint64_t held_from, held_until;      /* ticks held, not recorded yet: ST_NONE, none */
     st_sample_fn sample;
 } st_sampler;
 
@@ -34,15 +40,26 @@ uint64_t st_sizeof_sampler(void) { return sizeof(st_sampler); }
 int32_t st_fire(void *record, uint64_t cycle, uint64_t *sequence_counter, uint64_t horizon)
 {
     st_sampler *s = record;
-    uint64_t period = s->period_cycles, ticks = 1;
-    if (s->hold && horizon > cycle && horizon - cycle >= 2 * period)
-        ticks = (horizon - cycle) / period;
-    int32_t status = s->sample(cycle, ticks);
-    s->next_cycle = cycle + ticks * period;
-    s->next_sequence = (*sequence_counter)++;
-    if (status != 0) {
-        s->failed = 1;
+    uint64_t period = s->period_cycles, from = s->held_from, held = 0;
+    if (from != ST_NONE) {  /* _record_held(cycle) */
+        uint64_t end = cycle + 1 < s->held_until ? cycle + 1 : s->held_until;
+        if (end > from)
+            held = (end - from + period - 1) / period;
+        uint64_t after = from + held * period;
+        s->held_from = after < s->held_until ? after : ST_NONE;
+    }
+    if (s->sample(from, held, cycle) != 0) {
+        s->failed = 1;  /* the event is gone, as when _fire raises */
         return ST_SOURCE_FIRED_STOP;
     }
+    uint64_t next = cycle + period;
+    if (s->hold && horizon != ST_NONE && horizon > cycle && horizon - cycle >= 2 * period) {
+        uint64_t last = cycle + (horizon - cycle) / period * period;
+        s->held_from = next;
+        s->held_until = last;
+        next = last;
+    }
+    s->next_cycle = next;
+    s->next_sequence = (*sequence_counter)++;
     return ST_SOURCE_NOTHING;
 }

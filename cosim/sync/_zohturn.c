@@ -201,10 +201,12 @@ int zt_advance(zt_plant *r, uint64_t cycles)
     return 0;
 }
 
-/* PlantRunner.set_input: 0 done, 1 for Python to do all of it (nothing touched). */
+/* PlantRunner.set_input: 0 done, 1 for Python to do all of it (nothing touched). Not
+   while C may not commit (ok 0): once Python holds the plant, this record is stale, and
+   a store at its last committed cycle would otherwise land here, not in the plant. */
 int zt_set_input(zt_plant *r, uint32_t index, double value, uint64_t cycles)
 {
-    if (index >= r->m || zt_advance(r, cycles) != 0)
+    if (!r->ok || index >= r->m || zt_advance(r, cycles) != 0)
         return 1;
     if (r->u[index] == value)
         return 0;

@@ -229,40 +229,6 @@ class NativeLinearRunner(NativeRunner):
     # --- the state, in the native module ----------------------------------------------
 
     @property
-    def state(self) -> np.ndarray:
-        """The plant state at the committed instant (a copy)."""
-        if self._python is not None:
-            held: np.ndarray = self._python["state"]
-            return held
-        return np.array(self.native.x[: self._n])
-
-    @state.setter
-    def state(self, value: Any) -> None:
-        if self._python is not None:
-            self._python["state"] = value
-            return
-        values = np.asarray(value, dtype=float)
-        for k in range(self._n):
-            self.native.x[k] = float(values[k])
-
-    @property
-    def inputs(self) -> np.ndarray:
-        """The held inputs (a copy)."""
-        if self._python is not None:
-            held: np.ndarray = self._python["inputs"]
-            return held
-        return np.array(self.native.u[: self._m])
-
-    @inputs.setter
-    def inputs(self, value: Any) -> None:
-        if self._python is not None:
-            self._python["inputs"] = value
-            return
-        values = np.asarray(value, dtype=float)
-        for k in range(self._m):
-            self.native.u[k] = float(values[k])
-
-    @property
     def time_s(self) -> float:
         """The committed instant, in seconds (mid-interval at an event, in Python)."""
         if self._python is not None:

@@ -141,6 +141,7 @@ class NativeStepperRunner(NativeRunner):
         self._outputs = (ctypes.c_double * OUTPUTS)()
         self._python: dict[str, Any] | None = None  # the state, once Python holds it
         self._native_plant = plant
+        self._n = self._m = STATES
         self._native_solver = solver
         self._events_list: list[PlantEventRecord] = []
         self._folding: list[float] | None = None
@@ -210,50 +211,6 @@ class NativeStepperRunner(NativeRunner):
     def _held(self, name: str) -> Any:
         assert self._python is not None
         return self._python[name]
-
-    @property
-    def state(self) -> np.ndarray:
-        """The plant state at the committed instant (a copy)."""
-        if self._python is not None:
-            held: np.ndarray = self._python["state"]
-            return held
-        return np.array(self.native.x[:STATES])
-
-    @state.setter
-    def state(self, value: Any) -> None:
-        if self._python is not None:
-            self._python["state"] = value
-        else:
-            self.native.x[:] = [float(v) for v in np.asarray(value, dtype=float)]
-
-    @property
-    def inputs(self) -> np.ndarray:
-        """The held inputs (a copy)."""
-        if self._python is not None:
-            held: np.ndarray = self._python["inputs"]
-            return held
-        return np.array(self.native.u[:STATES])
-
-    @inputs.setter
-    def inputs(self, value: Any) -> None:
-        if self._python is not None:
-            self._python["inputs"] = value
-        else:
-            self.native.u[:] = [float(v) for v in np.asarray(value, dtype=float)]
-
-    @property
-    def time_s(self) -> float:
-        """The committed instant, in seconds."""
-        if self._python is not None:
-            return float(self._python["time_s"])
-        return float(self.native.time_s)
-
-    @time_s.setter
-    def time_s(self, value: float) -> None:
-        if self._python is not None:
-            self._python["time_s"] = value
-        else:
-            self.native.time_s = value
 
     @property
     def events(self) -> list[PlantEventRecord]:

@@ -165,6 +165,9 @@ def native_turn_for(simulation: Any) -> list[Any]:
     library = turn_library()
     if library is None:
         return []
+    if (library.zt_sizeof_dac() != ctypes.sizeof(TurnDac) or
+            library.zt_sizeof_servo() != ctypes.sizeof(TurnServo)):
+        raise RuntimeError("_zohturn.c and native_turn.py disagree on the layout")
     made: list[Any] = []
     timed = simulation.timed_writes
     # The wake fires a servo's marks when its interrupt pends into this CPU's NVIC.

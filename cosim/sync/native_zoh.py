@@ -273,50 +273,6 @@ class NativeZohRunner(NativeRunner):
     # --- the state, in the native record ------------------------------------------------
 
     @property
-    def state(self) -> np.ndarray:
-        """The plant state at the committed instant (a copy while C holds it)."""
-        if self._python is not None:
-            held: np.ndarray = self._python["state"]
-            return held
-        return np.array(self.native.x[: self._n])
-
-    @state.setter
-    def state(self, value: Any) -> None:
-        if self._python is not None:
-            self._python["state"] = value
-            return
-        self.native.x[: self._n] = np.asarray(value, dtype=float).tolist()
-
-    @property
-    def inputs(self) -> np.ndarray:
-        """The held inputs (a copy while C holds them)."""
-        if self._python is not None:
-            held: np.ndarray = self._python["inputs"]
-            return held
-        return np.array(self.native.u[: self._m])
-
-    @inputs.setter
-    def inputs(self, value: Any) -> None:
-        if self._python is not None:
-            self._python["inputs"] = value
-            return
-        self.native.u[: self._m] = np.asarray(value, dtype=float).tolist()
-
-    @property
-    def time_s(self) -> float:
-        """The committed instant, in seconds (mid-interval at an event, in Python)."""
-        if self._python is not None:
-            return float(self._python["time_s"])
-        return float(self.native.time_s)
-
-    @time_s.setter
-    def time_s(self, value: float) -> None:
-        if self._python is not None:
-            self._python["time_s"] = value
-            return
-        self.native.time_s = value
-
-    @property
     def _output_values(self) -> list[float] | None:
         """The outputs at the committed instant once computed, else None."""
         python = getattr(self, "_python", None)

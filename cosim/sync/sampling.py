@@ -43,7 +43,8 @@ from cosim.sync.recording import Recorder
 
 WAKE_SAMPLES_ENV_VAR = "COSIM_WAKE_SAMPLES"  # "0": no samples in the native wake
 _u64 = ctypes.c_uint64
-_SAMPLE = ctypes.CFUNCTYPE(ctypes.c_int32, ctypes.c_uint64, ctypes.c_uint64)
+_SAMPLE = ctypes.CFUNCTYPE(ctypes.c_int32, ctypes.c_uint64, ctypes.c_uint64, ctypes.c_uint64)
+_NONE = 2**64 - 1  # _sampletick.c's ST_NONE
 # SampleTickRecord's fields the wake reads: the next tick's cycle and sequence, draws, held
 _SOURCE_FIELDS = ("next_cycle", "next_sequence", "draws", "owned")
 
@@ -54,7 +55,7 @@ class SampleTickRecord(ctypes.Structure):
     _fields_ = (("next_cycle", _u64), ("next_sequence", _u64), ("period_cycles", _u64),
                 ("draws", _u64), ("owned", ctypes.c_uint32), ("failed", ctypes.c_uint32),
                 ("hold", ctypes.c_uint32), ("reserved", ctypes.c_uint32),
-                ("sample", ctypes.c_void_p))
+                ("held_from", _u64), ("held_until", _u64), ("sample", ctypes.c_void_p))
 
 
 def _sampletick_library() -> ctypes.CDLL | None:
@@ -157,14 +158,13 @@ class SampleSource:
         self._error: BaseException | None = None
         self._kept = library
 
-    def _sample(self, cycle: int, ticks: int) -> int:
+    def _sample(self, held_from: int, held: int, cycle: int) -> int:
         try:
-            sampler = self._sampler
-            sampler._recorder.sample(cycle)
-            if ticks > 1:  # (memory is as it is now until the last of them: nothing runs)
-                period = sampler._period
-                sampler._recorder.sample_held(range(cycle + period, cycle + ticks * period,
-                                                    period))
+            recorder = self._sampler._recorder
+            if held:  # (with memory as it is now, as PeriodicSampler._record_held does)
+                period = self._sampler._period
+                recorder.sample_held(range(held_from, held_from + held * period, period))
+            recorder.sample(cycle)
         except BaseException as error:  # (raised again by take_back, in Python)
             self._error = error
             return 1
@@ -176,31 +176,39 @@ class SampleSource:
         return event is sampler._event and sampler._recorder.memory_only
 
     def hand_over(self, source: Any) -> bool:
-        """Lend the sampler's event, in ``source`` (a WakeSourceRecord): the ticks held
-        while the core slept are recorded first (nothing has run since)."""
+        """Lend the sampler's event, in ``source`` (a WakeSourceRecord), with the ticks it
+        holds (C records them when Python would: at the next tick)."""
         sampler = self._sampler
         event = sampler._event
         if event is None or event.cancelled or not sampler._recorder.memory_only:
             return False
-        if sampler._held_from is not None:
-            sampler._record_held(sampler._held_until - 1)
         record = self._record
         record.next_cycle, record.next_sequence = event.cycle, event.sequence
         record.period_cycles, record.owned, record.failed = sampler._period, 1, 0
         record.hold = int(sampler.skip_while_asleep)
+        held_from = sampler._held_from
+        record.held_from = _NONE if held_from is None else held_from
+        record.held_until, sampler._held_from = sampler._held_until, None
         self._event, self._popped = event, sampler._scheduler.withdraw(event)
         sampler._event = None
         source.lend(record, self._fire, _SOURCE_FIELDS, -1, quiet=event.quiet)
         return True
 
     def take_back(self) -> None:
-        """Put the next tick's event back in the scheduler, where C planned it."""
+        """Put the next tick's event back in the scheduler, where C planned it, and the
+        ticks C holds back in the sampler; raise what the sample callback raised (the
+        event then is gone, as when PeriodicSampler._fire raises)."""
         event, record, sampler = self._event, self._record, self._sampler
         if event is None:
             return
         self._event, record.owned = None, 0
+        held_from = int(record.held_from)
+        sampler._held_from = None if held_from == _NONE else held_from
+        sampler._held_until = int(record.held_until)
         scheduler = sampler._scheduler
-        if self._popped:
+        if record.failed:
+            pass  # (withdrawn: out of the heap, or cancelled in it)
+        elif self._popped:
             sampler._event = scheduler.restore(event, record.next_cycle, record.next_sequence)
         else:
             restored = scheduler.schedule_drawn(record.next_cycle, record.next_sequence,

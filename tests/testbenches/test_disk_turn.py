@@ -157,17 +157,32 @@ def test_the_irq_trace_told_the_exception_log_at_once_is_the_same(
 def test_a_runner_given_an_event_sink_goes_on_in_python_from_where_c_left_it(
         monkeypatch: pytest.MonkeyPatch, firmware: Callable[[str, str], Path]) -> None:
     """An event wired to a sink midway (as a physics watchpoint or an IRQ wiring would)
-    hands the plant to PlantRunner's code for good; the marks then stay in Python."""
+    hands the plant to PlantRunner's code for good; the marks then stay in Python. Also
+    when the hand-over comes at a DAC write's cycle, the plant's last commit: the next
+    store at that cycle reaches the plant Python now holds, not the record C left."""
     from cosim.testbench.assembly import build_simulation
     from cosim.testbench.runner import trace_names
 
     firmware("hdd-m4f", "demos/disk_servo")
     bench = load_testbench(LONG_SEEK, [])
+    monkeypatch.setenv("COSIM_NATIVE_TURN", "0")
+    sim, _captures = build_simulation(bench, trace_names(bench))
+    sim.run(until_cycles=400_000)
+    write_cycle = next(int(cycle) for cycle, _volts in sim.devices["DAC0"].writes
+                       if cycle > 120_000)
+    for stop in (100_001, write_cycle):
+        _check_hand_over_at(monkeypatch, bench, stop)
+
+
+def _check_hand_over_at(monkeypatch: pytest.MonkeyPatch, bench: Any, stop: int) -> None:
+    from cosim.testbench.assembly import build_simulation
+    from cosim.testbench.runner import trace_names
+
     results = []
     for mode in ("1", "0"):
         monkeypatch.setenv("COSIM_NATIVE_TURN", mode)
         sim, _captures = build_simulation(bench, trace_names(bench))
-        sim.run(until_cycles=100_001)
+        sim.run(until_cycles=stop)
         crossings: list[tuple[int, bool]] = []
         heard = crossings.append
         sim.runner.connect_event("saturate", lambda cycle, level, heard=heard: heard(
@@ -256,3 +271,76 @@ def test_interval_lengths_past_a_full_step_table_sync_in_python_alike(
                         sim.devices["SERVO0"].samples, sim.devices["DAC0"].writes,
                         runner.state.tolist(), runner.syncs, sim.cycles))
     assert results[0] == results[1]
+
+
+# Every third servo mark falls on a 1000-cycle trace tick: a tick the wake fires right
+# after a mark that pended the servo's interrupt holds the ticks up to the next event,
+# which must see what the handler wrote (fw.marks_seen).
+TICK_ON_MARKS = [("trace.signals", ["pin.GPIOA.0", "plant.position_tracks", "irq.IRQ7",
+                                     "plant.velocity_m_s", "plant.current_A",
+                                     "plant.command_A", "fw.marks_seen", "fw.seeks_done"]),
+                 ("trace.period", "12.5 us"), ("testbench.duration", "6 ms")]
+
+
+def _turn_and_samples(monkeypatch: pytest.MonkeyPatch, mode: str) -> None:
+    for name in ("COSIM_NATIVE_TURN", "COSIM_WAKE_SAMPLES", "COSIM_NATIVE_WAKE"):
+        monkeypatch.setenv(name, mode)
+
+
+def test_ticks_held_after_a_mark_at_the_same_cycle_see_its_handler(
+        monkeypatch: pytest.MonkeyPatch, firmware: Callable[[str, str], Path]) -> None:
+    firmware("hdd-m4f", "demos/disk_servo")
+    runs = []
+    for mode in ("1", "0"):
+        _turn_and_samples(monkeypatch, mode)
+        runs.append(_seek(SHORT_SEEK, TICK_ON_MARKS))
+    native, python = runs
+    wake = native.simulation.cpu.wake
+    assert wake is not None
+    assert {"SERVO0 marks", "trace samples"} <= {source.name for source in wake.sources}
+    _assert_same_run(native, python)
+    assert native.simulation.cpu.scheduler.sequence_counter.value == \
+        python.simulation.cpu.scheduler.sequence_counter.value
+    # And as one event per tick records them (the reference for skipping ticks).
+    from cosim.sync.sampling import PeriodicSampler
+    monkeypatch.setattr(PeriodicSampler, "skip_while_asleep", False)
+    every_tick = _seek(SHORT_SEEK, TICK_ON_MARKS).simulation.trace.get("fw.marks_seen")
+    marks_seen = native.simulation.trace.get("fw.marks_seen")
+    assert np.array_equal(marks_seen.ticks(), every_tick.ticks())
+    assert np.array_equal(marks_seen.values(), every_tick.values())
+
+
+def test_a_sample_that_raises_in_the_wake_loses_nothing_else(
+        monkeypatch: pytest.MonkeyPatch, firmware: Callable[[str, str], Path]) -> None:
+    """The error surfaces, and the CPU is left as in Python: the mark's interrupt of the
+    same cycle pended, the sample's event gone, every other event back in the queue."""
+    from cosim.sync import recording
+    from cosim.testbench.assembly import build_simulation
+    from cosim.testbench.runner import trace_names
+
+    class Boom(Exception):
+        pass
+
+    real_sample = recording.Recorder.sample
+
+    def sample(self: Any, cycle: int) -> None:
+        if cycle == 10_000:
+            raise Boom(cycle)
+        real_sample(self, cycle)
+
+    monkeypatch.setattr(recording.Recorder, "sample", sample)
+    firmware("hdd-m4f", "demos/disk_servo")
+    bench = load_testbench(SHORT_SEEK, TICK_ON_MARKS)
+    left = []
+    for mode in ("1", "0"):
+        _turn_and_samples(monkeypatch, mode)
+        sim, _captures = build_simulation(bench, trace_names(bench))
+        with pytest.raises(Boom):
+            sim.run(until_cycles=100_000)
+        cpu = sim.cpu
+        live = sorted((entry[3].cycle, entry[3].sequence, entry[3].name)
+                      for entry in cpu.scheduler._heap if not entry[3].cancelled)
+        left.append((sorted(cpu.scs.state.pending), cpu.cycles, cpu.sleeping,
+                     cpu.clock.sleep_cycles, live))
+    assert left[0][0], "the mark's interrupt of that cycle is pending"
+    assert left[0] == left[1]
