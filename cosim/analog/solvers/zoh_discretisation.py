@@ -29,6 +29,7 @@ every matrix is a function of (A, B, h) alone.
 from __future__ import annotations
 
 import math
+import threading
 from collections import OrderedDict
 
 import numpy as np
@@ -67,6 +68,7 @@ def sample_offsets_s(h_s: float, samples: int) -> list[float]:
 # Discretisations kept for sharing, by content: a plant switching among ~50 forms fits.
 _SHARED_KEPT = 128
 _shared: dict[tuple[object, ...], ZohDiscretisation] = {}
+_shared_lock = threading.Lock()  # simulations run from several threads share them
 
 
 def shared_discretisation(form: LinearForm, *, cache_size: int = 256,
@@ -78,13 +80,14 @@ def shared_discretisation(form: LinearForm, *, cache_size: int = 256,
     a, b = form.A, form.B
     key = (a.shape, b.shape, a.dtype.str, b.dtype.str, a.tobytes(), b.tobytes(),
            cache_size, fast_path, max_condition)
-    disc = _shared.get(key)
-    if disc is None:
-        disc = ZohDiscretisation(form, cache_size=cache_size, fast_path=fast_path,
-                                 max_condition=max_condition)
-        if len(_shared) >= _SHARED_KEPT:
-            _shared.pop(next(iter(_shared)))
-        _shared[key] = disc
+    with _shared_lock:
+        disc = _shared.get(key)
+        if disc is None:
+            disc = ZohDiscretisation(form, cache_size=cache_size, fast_path=fast_path,
+                                     max_condition=max_condition)
+            if len(_shared) >= _SHARED_KEPT:
+                _shared.pop(next(iter(_shared)))
+            _shared[key] = disc
     return disc
 
 
@@ -102,6 +105,7 @@ class ZohDiscretisation:
         self._augmented[: self.n_states, self.n_states:] = b
         # (h, samples) -> M at every sample offset, stacked (see ``states_along``).
         self._cache: OrderedDict[tuple[float, int], np.ndarray] = OrderedDict()
+        self._lock = threading.Lock()  # a shared one is used from several threads
         # h -> the (Φ - I, Γ) views ``matrices`` returned, so a hit returns the same ones.
         self._views: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self._cache_size = cache_size
@@ -176,22 +180,23 @@ class ZohDiscretisation:
     def _stacked(self, h_s: float, samples: int) -> np.ndarray:
         """M at every ``sample_offsets_s(h_s, samples)``, stacked, from the LRU cache."""
         key = (h_s, samples)
-        stacked = self._cache.get(key)
-        if stacked is not None:
-            self._cache.move_to_end(key)
+        with self._lock:
+            stacked = self._cache.get(key)
+            if stacked is not None:
+                self._cache.move_to_end(key)
+                return stacked
+            stacked = self._build(sample_offsets_s(h_s, samples))
+            stacked.setflags(write=False)
+            self._cache[key] = stacked
+            self._cached_matrices += samples
+            while len(self._cache) > 1 and (
+                    len(self._cache) > self._cache_size
+                    or self._cached_matrices > _MATRICES_PER_LENGTH * self._cache_size):
+                evicted_key, _ = self._cache.popitem(last=False)
+                self._cached_matrices -= evicted_key[1]
+                if evicted_key[1] == 1:
+                    self._views.pop(evicted_key[0], None)
             return stacked
-        stacked = self._build(sample_offsets_s(h_s, samples))
-        stacked.setflags(write=False)
-        self._cache[key] = stacked
-        self._cached_matrices += samples
-        while len(self._cache) > 1 and (
-                len(self._cache) > self._cache_size
-                or self._cached_matrices > _MATRICES_PER_LENGTH * self._cache_size):
-            evicted_key, _ = self._cache.popitem(last=False)
-            self._cached_matrices -= evicted_key[1]
-            if evicted_key[1] == 1:
-                self._views.pop(evicted_key[0], None)
-        return stacked
 
     # --- using M ----------------------------------------------------------------------
 
