@@ -65,7 +65,7 @@ setup(
         Extension(
             "cosim.sync._zohturn",
             sources=["cosim/sync/_zohturn.c"],
-            depends=["cosim/analog/native/zoh_step.h"],
+            depends=["cosim/analog/native/zoh_step.h", "cosim/iss/_wake_source.h"],
             # The flags of _zohscan: the plant's step must round as the solver's does.
             extra_compile_args=["-O2", "-std=c99", "-ffp-contract=off", "-fno-fast-math"],
             libraries=["m"],
@@ -74,12 +74,14 @@ setup(
         Extension(
             "cosim.sync._fastregs",
             sources=["cosim/sync/_fastregs.c"],
+            depends=["cosim/iss/_wake_source.h"],
             extra_compile_args=["-O2", "-std=c99"],
             optional=True,  # without a compiler the timers' registers stay in Python
         ),
         Extension(
             "cosim.sync._sampletick",
             sources=["cosim/sync/_sampletick.c"],
+            depends=["cosim/iss/_wake_source.h"],
             extra_compile_args=["-O2", "-std=c99"],
             optional=True,  # without a compiler the native wake leaves samples to Python
         ),
@@ -103,7 +105,7 @@ setup(
         Extension(
             "cosim.iss._wake",
             sources=["cosim/iss/_wake.c"],
-            depends=["cosim/iss/_fastreturn.h"],
+            depends=["cosim/iss/_fastreturn.h", "cosim/iss/_wake_source.h"],
             extra_compile_args=["-O3", "-std=c99"],
             optional=True,  # without a compiler every wake from WFI stays in Python
         ),

@@ -28,6 +28,7 @@
 #include <stdint.h>
 
 #include "_fastreturn.h"
+#include "_wake_source.h"
 
 typedef int (*emu_start_fn)(void *uc, uint64_t begin, uint64_t until, uint64_t timeout,
                             size_t count);
@@ -59,11 +60,6 @@ enum { NATIVE_NONE = -1, NATIVE_DUE = -2 };  /* else a timer's index, or a sourc
    that does. Sources are numbered after the timers: SOURCE_INDEX + k. */
 #define WAKE_MAX_SOURCES 4
 #define SOURCE_INDEX 16
-/* fire's result: the exception it pended, or one of these */
-enum { SOURCE_NOTHING = -1, SOURCE_NOT_FIRED = -2, SOURCE_FIRED_STOP = -3 };
-/* horizon: the earliest cycle anything else is planned at (no code runs before it) */
-typedef int32_t (*source_fire_fn)(void *record, uint64_t cycle, uint64_t *sequence_counter,
-                                  uint64_t horizon);
 
 /* Mirrored field for field by WakeSourceRecord in native_wake.py. */
 typedef struct {

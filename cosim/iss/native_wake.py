@@ -206,7 +206,7 @@ class NativeWake:
         if self._backoff:
             self._backoff -= 1
             return False
-        timers, sources = self._candidates(), self.sources
+        timers, sources = self._candidates(), self.sources[:MAX_SOURCES]  # (those it lends)
         if not timers and not sources:
             return False
         cpu = self._cpu

@@ -19,14 +19,14 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "../iss/_wake_source.h"
+
 #define FR_SLOTS_PER_PAGE 4         /* 0x400-byte windows on a 4 KiB page */
 #define FR_TIMER_CNT 0x0Cu
 #define FR_TIMER_SR 0x10u
 #define FR_TIMER_CCR1 0x18u
 #define FR_NONE UINT64_MAX
 #define FR_TIMER_CC1IF 0x2u
-#define FR_SOURCE_NOTHING (-1)      /* _wake.c's source results */
-#define FR_SOURCE_NOT_FIRED (-2)
 #define FR_UART_SR 0x04u
 #define FR_UART_CR 0x08u
 #define FR_UART_DR 0x00u
@@ -206,7 +206,7 @@ int32_t fr_alarm_fire(void *record, uint64_t cycle, uint64_t *sequence_counter,
     fr_timer *timer = record;
     (void)sequence_counter, (void)horizon;
     if (timer->match_log_len == timer->match_log_cap)
-        return FR_SOURCE_NOT_FIRED;
+        return SOURCE_NOT_FIRED;
     timer->match_log[timer->match_log_len++] = cycle;
     timer->sr &= ~timer->pending_clear;
     timer->pending_clear = 0;
@@ -226,7 +226,7 @@ int32_t fr_uart_tx_fire(void *record, uint64_t cycle, uint64_t *sequence_counter
     fr_uart *uart = record;
     (void)horizon;
     if (uart->tx_log_len == FR_UART_TX_LOG)
-        return FR_SOURCE_NOT_FIRED;
+        return SOURCE_NOT_FIRED;
     uart->tx_log_cycles[uart->tx_log_len] = cycle;
     uart->tx_log_bytes[uart->tx_log_len++] = uart->shifter;
     uint32_t enable;

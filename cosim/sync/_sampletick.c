@@ -15,8 +15,8 @@
  */
 #include <stdint.h>
 
-#define ST_SOURCE_NOTHING (-1)      /* _wake.c's source results */
-#define ST_SOURCE_FIRED_STOP (-3)
+#include "../iss/_wake_source.h"
+
 #define ST_NONE UINT64_MAX
 
 /* Records the `held` ticks from `held_from` on (one period apart), then the sample at
@@ -50,7 +50,7 @@ int32_t st_fire(void *record, uint64_t cycle, uint64_t *sequence_counter, uint64
     }
     if (s->sample(from, held, cycle) != 0) {
         s->failed = 1;  /* the event is gone, as when _fire raises */
-        return ST_SOURCE_FIRED_STOP;
+        return SOURCE_FIRED_STOP;
     }
     uint64_t next = cycle + period;
     if (s->hold && horizon != ST_NONE && horizon > cycle && horizon - cycle >= 2 * period) {
@@ -61,5 +61,5 @@ int32_t st_fire(void *record, uint64_t cycle, uint64_t *sequence_counter, uint64
     }
     s->next_cycle = next;
     s->next_sequence = (*sequence_counter)++;
-    return ST_SOURCE_NOTHING;
+    return SOURCE_NOTHING;
 }

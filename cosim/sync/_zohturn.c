@@ -24,6 +24,7 @@
 #include <string.h>
 
 #include "../analog/native/zoh_step.h"
+#include "../iss/_wake_source.h"
 
 #define ZT_STEP_SLOTS 512   /* power of two: interval lengths kept per mode */
 #define SR_MARK 1u
@@ -32,7 +33,6 @@
 #define CR_IE 2u
 #define DAC_FULL_SCALE 4095u
 #define PES_ONE_TRACK 65536.0
-#define ZT_NOT_FIRED (-2)   /* _wake.c's SOURCE_NOT_FIRED */
 
 /* Asks Python for the step of interval h_s in mode `mode` (zt_set_step); 0 when given. */
 typedef int (*zt_fill_fn)(uint32_t mode, double h_s);
@@ -237,7 +237,7 @@ int zt_dac_store(void *state, uint64_t offset, uint64_t value, uint64_t cycle)
 }
 
 /* ServoDemodulator._on_mark at `cycle`, as a source of the native wake (_wake.c's
-   source_fire_fn): the exception it pends, -1 none, or ZT_NOT_FIRED for Python to fire
+   source_fire_fn): the exception it pends, -1 none, or SOURCE_NOT_FIRED for Python to fire
    it (nothing touched: a plant crossing on the way, a full log, a position Python
    reports). The next mark's cycle and sequence are left where the wake reads them. */
 int32_t zt_fire_mark(void *state, uint64_t cycle, uint64_t *sequence_counter,
@@ -251,12 +251,12 @@ int32_t zt_fire_mark(void *state, uint64_t cycle, uint64_t *sequence_counter,
     if (cr & CR_EN) {
         zt_plant *r = s->plant;
         if (s->record && s->log_len >= s->log_cap)
-            return ZT_NOT_FIRED;
+            return SOURCE_NOT_FIRED;
         if (zt_advance(r, cycle) != 0 || !r->y_valid || r->cycles != cycle)
-            return ZT_NOT_FIRED;
+            return SOURCE_NOT_FIRED;
         double position = r->y[s->position_output];
         if (!isfinite(position))
-            return ZT_NOT_FIRED;  /* Python raises it */
+            return SOURCE_NOT_FIRED;  /* Python raises it */
         int64_t track = (int64_t)floor(position + 0.5);
         /* round() to the nearest, ties to even: the default rounding mode */
         int64_t pes = (int64_t)nearbyint((position - (double)track) * PES_ONE_TRACK);
