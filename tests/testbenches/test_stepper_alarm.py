@@ -82,9 +82,8 @@ def test_the_wake_firing_matches_samples_and_frames_gives_the_python_run(
     assert wake.wakes() > (1000 if wake_samples == "1" else 200) if wake_alarm == "1" else True
     assert_same_run(native, python)
     assert_same_devices(native, python)
-    if wake_samples == "0":   # (a sample planned in C draws a sequence at every tick)
-        assert native.simulation.cpu.scheduler.sequence_counter.value == \
-            python.simulation.cpu.scheduler.sequence_counter.value
+    assert native.simulation.cpu.scheduler.sequence_counter.value == \
+        python.simulation.cpu.scheduler.sequence_counter.value
 
 
 def test_a_python_write_between_native_ones_is_taken_in_order(
