@@ -22,31 +22,12 @@ from cosim.iss.peripherals.servo_demod import native_library
 from cosim.sync.timed_writes import timing_library
 from cosim.testbench import load_testbench, run_variant
 from cosim.testbench.record import RunRecord
+from tests.testbenches.test_disk_turn import assert_same_seek
 
 ROOT = Path(__file__).resolve().parents[2]
 LONG_SEEK = ROOT / "testbenches" / "disk_seek_long.toml"
-UNTIMED = ("wall_time_s", "real_time_factor")
-
-
 def _seek() -> RunRecord:
     return run_variant(load_testbench(LONG_SEEK, []))
-
-
-def _assert_same_run(a: RunRecord, b: RunRecord) -> None:
-    sa, sb = a.simulation, b.simulation
-    assert (sa.cycles, sa.cpu.instructions) == (sb.cycles, sb.cpu.instructions)
-    assert sa.runner is not None and sb.runner is not None
-    assert sa.runner.events == sb.runner.events
-    assert sa.runner.syncs == sb.runner.syncs
-    assert np.array_equal(sa.runner.state, sb.runner.state)
-    assert {k: v for k, v in a.metrics.items() if k not in UNTIMED} == \
-        {k: v for k, v in b.metrics.items() if k not in UNTIMED}
-    assert sa.trace.names() == sb.trace.names()
-    for name in sa.trace.names():
-        assert np.array_equal(sa.trace.get(name).ticks(), sb.trace.get(name).ticks()), name
-        assert np.array_equal(sa.trace.get(name).values(), sb.trace.get(name).values()), name
-    assert sa.devices["SERVO0"].samples == sb.devices["SERVO0"].samples
-    assert sa.devices["DAC0"].writes == sb.devices["DAC0"].writes
 
 
 @pytest.mark.skipif(native_library() is None, reason="_servoregs is not built")
@@ -60,7 +41,7 @@ def test_servo_registers_in_c_give_the_same_seek(
     monkeypatch.setenv("COSIM_NATIVE_SERVO", "0")
     python = _seek()
     assert python.simulation.devices["SERVO0"].registers.native_accesses == 0  # type: ignore[attr-defined]
-    _assert_same_run(native, python)
+    assert_same_seek(native, python)
 
 
 def test_shared_discretisations_give_the_same_seek(
@@ -75,8 +56,8 @@ def test_shared_discretisations_give_the_same_seek(
     assert first.simulation.runner.solver.shared
     assert private.simulation.runner is not None
     assert not private.simulation.runner.solver.shared
-    _assert_same_run(first, second)
-    _assert_same_run(first, private)
+    assert_same_seek(first, second)
+    assert_same_seek(first, private)
 
 
 @pytest.mark.skipif(timing_library() is None, reason="_timedwrite is not built")
@@ -92,7 +73,7 @@ def test_dac_writes_timed_in_c_give_the_same_seek(
     monkeypatch.setenv("COSIM_NATIVE_TIMING", "0")
     python = _seek()
     assert python.simulation.timed_writes is None
-    _assert_same_run(native, python)
+    assert_same_seek(native, python)
 
 
 @pytest.mark.skipif(timing_library() is None, reason="_timedwrite is not built")
@@ -117,7 +98,7 @@ def test_dac_stores_applied_directly_give_the_same_seek(
     applied.clear()
     layered = _seek()
     assert len(applied) >= len(layered.simulation.devices["DAC0"].writes) - 2
-    _assert_same_run(direct, layered)
+    assert_same_seek(direct, layered)
 
 
 @pytest.mark.skipif(zoh_native.native_advance_list() is None,
@@ -135,7 +116,7 @@ def test_native_step_outputs_as_a_list_give_the_same_seek(
     arrays = _seek()
     assert arrays.simulation.runner is not None
     assert arrays.simulation.runner.solver._quick[8] is None  # type: ignore[attr-defined]
-    _assert_same_run(listed, arrays)
+    assert_same_seek(listed, arrays)
 
 
 def test_native_step_list_and_array_outputs_are_the_same_floats() -> None:
@@ -169,7 +150,7 @@ def test_every_native_path_off_gives_the_same_seek(
     for variable in ("COSIM_NATIVE_SERVO", "COSIM_NATIVE_TIMING", "COSIM_SHARED_ZOH",
                      "COSIM_DIRECT_DAC", "COSIM_NATIVE_OUTPUT_LIST", "COSIM_NATIVE_TURN"):
         monkeypatch.setenv(variable, "0")
-    _assert_same_run(native, _seek())
+    assert_same_seek(native, _seek())
 
 
 @pytest.mark.skipif(timing_library() is None, reason="_timedwrite is not built")

@@ -31,7 +31,8 @@ def _seek(bench: Path, overrides: list[tuple[str, Any]]) -> RunRecord:
     return run_variant(load_testbench(bench, overrides))
 
 
-def _assert_same_run(a: RunRecord, b: RunRecord) -> None:
+def assert_same_seek(a: RunRecord, b: RunRecord) -> None:
+    """Two disk runs are the same, bit for bit, in everything a run records."""
     sa, sb = a.simulation, b.simulation
     assert (sa.cycles, sa.cpu.instructions) == (sb.cycles, sb.cpu.instructions)
     assert sa.runner is not None and sb.runner is not None
@@ -89,8 +90,8 @@ def test_long_seek_is_the_same_with_the_turn_in_c(
     assert plant.simulation.runner.native.native_syncs > 0.9 * plant.simulation.runner.syncs
     # The saturation's crossings were located (by Python, from C's state).
     assert len(python.simulation.runner.events) > 0
-    _assert_same_run(turn, python)
-    _assert_same_run(plant, python)
+    assert_same_seek(turn, python)
+    assert_same_seek(plant, python)
 
 
 @pytest.mark.parametrize("overrides", [
@@ -109,8 +110,8 @@ def test_short_seeks_are_the_same_with_the_turn_in_c(
     firmware("hdd-m4f", "demos/disk_servo")
     turn, plant, python = _three_ways(monkeypatch, SHORT_SEEK, overrides)
     assert turn.simulation.devices["SERVO0"].native_turn.record.native_marks > 0
-    _assert_same_run(turn, python)
-    _assert_same_run(plant, python)
+    assert_same_seek(turn, python)
+    assert_same_seek(plant, python)
 
 
 def test_a_run_in_pieces_and_a_trace_read_midway_are_the_same(
@@ -151,7 +152,7 @@ def test_the_irq_trace_told_the_exception_log_at_once_is_the_same(
         one_by_one = _seek(bench, [])
         assert one_by_one.simulation.cpu.scs.state.observer.observe_log is None
         assert len(at_once.simulation.trace.get("irq.IRQ7").ticks()) > 200
-        _assert_same_run(at_once, one_by_one)
+        assert_same_seek(at_once, one_by_one)
 
 
 def test_a_runner_given_an_event_sink_goes_on_in_python_from_where_c_left_it(
@@ -298,7 +299,7 @@ def test_ticks_held_after_a_mark_at_the_same_cycle_see_its_handler(
     wake = native.simulation.cpu.wake
     assert wake is not None
     assert {"SERVO0 marks", "trace samples"} <= {source.name for source in wake.sources}
-    _assert_same_run(native, python)
+    assert_same_seek(native, python)
     assert native.simulation.cpu.scheduler.sequence_counter.value == \
         python.simulation.cpu.scheduler.sequence_counter.value
     # And as one event per tick records them (the reference for skipping ticks).
