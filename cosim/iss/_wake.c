@@ -58,7 +58,9 @@ enum { NATIVE_NONE = -1, NATIVE_DUE = -2 };  /* else a timer's index, or a sourc
    Python's), whether the module still lends it (Python may take it back) and the
    exception it pends. A quiet source wakes no core: it fires in the turn of the event
    that does. Sources are numbered after the timers: SOURCE_INDEX + k. */
-#define WAKE_MAX_SOURCES 4
+#define WAKE_MAX_SOURCES 8
+/* Each timer and each source pends one exception of its own at most: room for all. */
+#define WAKE_MAX_PENDED (WAKE_MAX_TIMERS + WAKE_MAX_SOURCES)
 #define SOURCE_INDEX 16
 
 /* Mirrored field for field by WakeSourceRecord in native_wake.py. */
@@ -126,7 +128,7 @@ typedef struct {
     wake_timer timers[WAKE_MAX_TIMERS];
     /* out */
     uint32_t outcome, run_status, run_pc, pended_count;
-    uint32_t pended[WAKE_MAX_TIMERS];  /* pended here, not taken: Python pends them */
+    uint32_t pended[WAKE_MAX_PENDED];  /* pended here, not taken: Python pends them */
     uint64_t run_target;       /* the deadline of the run returned (WAKE_RAN) */
     uint64_t sleep_cycles;     /* for the clock's sleep_cycles */
     uint64_t wakes;            /* interrupts taken here */
@@ -209,7 +211,7 @@ static int fire_source(wake_state *w, uint32_t k)
     uint32_t n = 0;
     while (n < w->pended_count && w->pended[n] != (uint32_t)s->irq)
         n++;
-    if (s->irq >= 0 && n == w->pended_count && n == WAKE_MAX_TIMERS)
+    if (s->irq >= 0 && n == w->pended_count && n == WAKE_MAX_PENDED)
         return 0;  /* no room to note its pend: Python fires it */
     uint64_t horizon = w->head_cycle < w->until_cycles ? w->head_cycle : w->until_cycles;
     if (w->due_cycle != NULL && *w->due_cycle < horizon)
@@ -225,7 +227,7 @@ static int fire_source(wake_state *w, uint32_t k)
         w->declined = 1;
     if (result == SOURCE_NOT_FIRED || result == SOURCE_FIRED_STOP)
         return 0;
-    if (result >= 0 && n == w->pended_count)
+    if (result >= 0 && n == w->pended_count && n < WAKE_MAX_PENDED)
         w->pended[w->pended_count++] = (uint32_t)result;
     return 1;
 }
@@ -252,7 +254,7 @@ static void fire_timer(wake_state *w, wake_timer *t)
         uint32_t k = 0;
         while (k < w->pended_count && w->pended[k] != (uint32_t)t->irq)
             k++;
-        if (k == w->pended_count)  /* (a set: pending twice is pending) */
+        if (k == w->pended_count && k < WAKE_MAX_PENDED)  /* a set: twice is once */
             w->pended[w->pended_count++] = (uint32_t)t->irq;
     }
     t->anchor_cycle = cycle;

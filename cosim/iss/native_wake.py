@@ -42,7 +42,7 @@ from cosim.switches import switch_on
 
 WAKE_ENV_VAR = "COSIM_NATIVE_WAKE"  # "0": every wake in Python
 MAX_TIMERS = 4  # as _wake.c's WAKE_MAX_TIMERS
-MAX_SOURCES = 4  # as _wake.c's WAKE_MAX_SOURCES
+MAX_SOURCES = 8  # as _wake.c's WAKE_MAX_SOURCES
 LOG_CYCLES = 4096  # overflows a timer logs before the wake returns for Python to fold them
 # A call that serves fewer wakes than this costs more than it saves (every run needed
 # Python: a plant traced at every sync, a peripheral on the Python path): the next
@@ -112,7 +112,7 @@ class WakeState(ctypes.Structure):
         ("timers", WakeTimerRecord * MAX_TIMERS),
         ("outcome", ctypes.c_uint32), ("run_status", ctypes.c_uint32),
         ("run_pc", ctypes.c_uint32), ("pended_count", ctypes.c_uint32),
-        ("pended", ctypes.c_uint32 * MAX_TIMERS),
+        ("pended", ctypes.c_uint32 * (MAX_TIMERS + MAX_SOURCES)),
         ("run_target", _U64), ("sleep_cycles", _U64), ("wakes", _U64),
         ("frame_out", ctypes.c_uint32), ("fold", ctypes.c_uint32),
         ("source_count", ctypes.c_uint32), ("declined", ctypes.c_uint32),
