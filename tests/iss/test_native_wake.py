@@ -22,6 +22,7 @@ from cosim.iss.peripherals.adc import Adc
 from cosim.iss.peripherals.dac import Dac
 from cosim.iss.peripherals.timer import BasicTimer
 from cosim.iss.run_outcome import StopKind
+from cosim.switches import switch_on
 from cosim.sync.native_plant import fastio_library
 from cosim.sync.simulation import Simulation
 
@@ -33,8 +34,9 @@ Firmware = Callable[[str, str], Path]
 CONTROL_LOOP = ROOT / "build" / "firmware" / "generic-m3" / "examples" / "control_loop.elf"
 LOOP_WIRING = {"DAC0.out": "v_in", "ADC0.ch0": "v_out"}
 
-pytestmark = pytest.mark.skipif(_wake_library() is None or fastio_library() is None,
-                                reason="_wake or _fastio is not built")
+pytestmark = pytest.mark.skipif(
+    _wake_library() is None or fastio_library() is None or not switch_on("COSIM_FASTIO"),
+    reason="_wake or _fastio is not built, or COSIM_FASTIO=0 turns the native paths off")
 
 
 @pytest.fixture(scope="module")

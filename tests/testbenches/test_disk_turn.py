@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from cosim.switches import switch_on
 from cosim.sync.native_zoh import NativeZohRunner, turn_library
 from cosim.sync.plant_runner import PlantRunner
 from cosim.testbench import load_testbench, run_variant
@@ -24,7 +25,9 @@ LONG_SEEK = ROOT / "testbenches" / "disk_seek_long.toml"
 SHORT_SEEK = ROOT / "testbenches" / "disk_seek_short.toml"
 UNTIMED = ("wall_time_s", "real_time_factor")
 
-pytestmark = pytest.mark.skipif(turn_library() is None, reason="_zohturn is not built")
+pytestmark = pytest.mark.skipif(
+    turn_library() is None or not switch_on("COSIM_FASTIO"),
+    reason="_zohturn is not built, or COSIM_FASTIO=0 turns the native paths off")
 
 
 def _seek(bench: Path, overrides: list[tuple[str, Any]]) -> RunRecord:

@@ -9,13 +9,15 @@ from pathlib import Path
 
 import pytest
 
+from cosim.switches import switch_on
 from cosim.sync.native_stepper import fastgpio_library
 from cosim.testbench import load_testbench, run_variant
 from cosim.testbench.record import RunRecord
 from tests.testbenches.test_stepper_native import _timer_state, assert_same_run
 
-pytestmark = pytest.mark.skipif(fastgpio_library() is None,
-                                reason="the _fastgpio library is not built")
+pytestmark = pytest.mark.skipif(
+    fastgpio_library() is None or not switch_on("COSIM_FASTIO"),
+    reason="_fastgpio is not built, or COSIM_FASTIO=0 turns the native paths off")
 ROOT = Path(__file__).resolve().parents[2]
 
 
