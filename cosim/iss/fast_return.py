@@ -27,7 +27,7 @@ from unicorn.unicorn_py3.unicorn import uclib
 
 from cosim.iss.system.exception_state import ExceptionState
 from cosim.iss.timing.clock import ClockState
-from cosim.iss.unicorn_calls import address_of, engine_handle, native_helper
+from cosim.iss.unicorn_calls import address_of, check_layouts, engine_handle, native_helper
 from cosim.switches import switch_on
 
 MAX_RETURNED = 256  # as _fastreturn.h's FAST_MAX_RETURNED
@@ -64,9 +64,7 @@ def fast_return_library() -> ctypes.CDLL | None:
     """The built _fastreturn library, or None."""
     library = native_helper(Path(__file__).resolve().parent, "_fastreturn")
     if library is not None:
-        library.fast_return_sizeof.restype = ctypes.c_uint64
-        if library.fast_return_sizeof() != ctypes.sizeof(FastReturnState):
-            raise RuntimeError("_fastreturn.c and FastReturnState disagree on the layout")
+        check_layouts(library, "_fastreturn.c", {"fast_return_sizeof": FastReturnState})
     return library
 
 

@@ -37,7 +37,13 @@ from unicorn.unicorn_py3.unicorn import uclib
 
 from cosim.iss.fast_return import fast_paths_enabled
 from cosim.iss.peripherals.timer import BasicTimer
-from cosim.iss.unicorn_calls import address_of, bare_function, engine_handle, native_helper
+from cosim.iss.unicorn_calls import (
+    address_of,
+    bare_function,
+    check_layouts,
+    engine_handle,
+    native_helper,
+)
 from cosim.switches import switch_on
 
 WAKE_ENV_VAR = "COSIM_NATIVE_WAKE"  # "0": every wake in Python
@@ -128,13 +134,9 @@ def wake_enabled() -> bool:
 def _wake_library() -> ctypes.CDLL | None:
     library = native_helper(Path(__file__).resolve().parent, "_wake")
     if library is not None:
-        library.wake_sizeof_state.restype = ctypes.c_uint64
-        library.wake_sizeof_timer.restype = ctypes.c_uint64
-        library.wake_sizeof_source.restype = ctypes.c_uint64
-        if (library.wake_sizeof_state() != ctypes.sizeof(WakeState) or
-                library.wake_sizeof_timer() != ctypes.sizeof(WakeTimerRecord) or
-                library.wake_sizeof_source() != ctypes.sizeof(WakeSourceRecord)):
-            raise RuntimeError("_wake.c and native_wake.py disagree on the layout")
+        check_layouts(library, "_wake.c", {"wake_sizeof_state": WakeState,
+                                           "wake_sizeof_timer": WakeTimerRecord,
+                                           "wake_sizeof_source": WakeSourceRecord})
     return library
 
 

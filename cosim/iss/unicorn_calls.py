@@ -120,3 +120,15 @@ def native_helper(folder: Path, stem: str) -> ctypes.CDLL | None:
         except OSError:
             continue
     return None
+
+
+def check_layouts(library: ctypes.CDLL, source: str,
+                  layouts: dict[str, type[ctypes.Structure]]) -> None:
+    """Raise RuntimeError unless each sizeof function of ``library`` named in ``layouts``
+    (returning bytes, as uint64) gives the size of the ctypes mirror beside it: C file
+    ``source`` and Python would otherwise read each other's fields wrongly."""
+    for name, structure in layouts.items():
+        function = getattr(library, name)
+        function.restype = ctypes.c_uint64
+        if function() != ctypes.sizeof(structure):
+            raise RuntimeError(f"{source} and {structure.__name__} disagree on the layout")

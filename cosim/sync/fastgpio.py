@@ -26,7 +26,7 @@ from cosim.iss.peripherals.gpio import PINS, GpioPort
 from cosim.iss.peripherals.ports import UNCONNECTED
 from cosim.iss.raw_callbacks import NativeMmio
 from cosim.iss.timing.clock import ClockState
-from cosim.iss.unicorn_calls import address_of, engine_handle
+from cosim.iss.unicorn_calls import address_of, check_layouts, engine_handle
 from cosim.sync.access_plans import store_plan
 from cosim.sync.fastregs import FastRegisters, fastregs_enabled, fastregs_library
 from cosim.sync.native_stepper import NativeStepperRunner, fastgpio_library, fastgpio_mode
@@ -76,9 +76,9 @@ class GpioRegion(ctypes.Structure):
 
 
 def _check_layouts(library: ctypes.CDLL) -> None:
-    for name, structure in (("cpu", GpioCpu), ("port", GpioNative), ("region", GpioRegion)):
-        if getattr(library, f"fg_sizeof_{name}")() != ctypes.sizeof(structure):
-            raise RuntimeError(f"_fastgpio.c and {structure.__name__} disagree on the layout")
+    check_layouts(library, "_fastgpio.c", {"fg_sizeof_cpu": GpioCpu,
+                                           "fg_sizeof_port": GpioNative,
+                                           "fg_sizeof_region": GpioRegion})
 
 
 class FastGpio:

@@ -30,7 +30,7 @@ from cosim.iss.peripherals.timer import SR, BasicTimer
 from cosim.iss.raw_callbacks import NativeMmio
 from cosim.iss.system.registers import Access
 from cosim.iss.timing.clock import ClockState
-from cosim.iss.unicorn_calls import address_of, engine_handle
+from cosim.iss.unicorn_calls import address_of, check_layouts, engine_handle
 from cosim.sync.access_plans import store_plan
 from cosim.sync.native_plant import _PLAN, NativeLinearRunner, fastio_mode
 from cosim.sync.ports import PlantInputPort, PlantOutputPort
@@ -96,10 +96,10 @@ class FastIoRegion(ctypes.Structure):
 
 
 def _check_layouts(library: ctypes.CDLL) -> None:
-    for name, structure in (("dac", FastIoDac), ("adc", FastIoAdc), ("region", FastIoRegion),
-                            ("w1c", FastIoW1c)):
-        if getattr(library, f"fio_sizeof_{name}")() != ctypes.sizeof(structure):
-            raise RuntimeError(f"_fastio.c and FastIo{name.title()} disagree on the layout")
+    check_layouts(library, "_fastio.c", {"fio_sizeof_dac": FastIoDac,
+                                         "fio_sizeof_adc": FastIoAdc,
+                                         "fio_sizeof_region": FastIoRegion,
+                                         "fio_sizeof_w1c": FastIoW1c})
 
 
 class FastIo:

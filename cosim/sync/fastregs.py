@@ -36,7 +36,7 @@ from typing import Any
 from cosim.iss.peripherals.timer import BasicTimer
 from cosim.iss.peripherals.uart import Uart
 from cosim.iss.raw_callbacks import NativeMmio
-from cosim.iss.unicorn_calls import native_helper
+from cosim.iss.unicorn_calls import check_layouts, native_helper
 from cosim.switches import switch_on
 
 ENV_VAR = "COSIM_FASTREGS"
@@ -136,12 +136,9 @@ def fastregs_library() -> ctypes.CDLL | None:
     library = native_helper(Path(__file__).resolve().parent, "_fastregs")
     if library is None:
         return None
-    for name, structure in (("timer", TimerMirror), ("uart", UartMirror),
-                            ("region", RegisterRegion)):
-        function = getattr(library, f"fr_sizeof_{name}")
-        function.restype = ctypes.c_uint64
-        if function() != ctypes.sizeof(structure):
-            raise RuntimeError(f"_fastregs.c and {structure.__name__} disagree on the layout")
+    check_layouts(library, "_fastregs.c", {"fr_sizeof_timer": TimerMirror,
+                                           "fr_sizeof_uart": UartMirror,
+                                           "fr_sizeof_region": RegisterRegion})
     return library
 
 

@@ -28,7 +28,7 @@ from cosim.analog.solvers.zoh import ZohSolver
 from cosim.analog.solvers.zoh_discretisation import ZohDiscretisation
 from cosim.iss.fast_return import FASTIO_ENV_VAR
 from cosim.iss.scheduler import CycleScheduler
-from cosim.iss.unicorn_calls import native_helper
+from cosim.iss.unicorn_calls import check_layouts, native_helper
 from cosim.switches import OFF_VALUES, switch_value
 from cosim.sync.native_runner import NativeRunner
 from cosim.sync.plant_runner import PlantRunner
@@ -86,9 +86,6 @@ def fastio_library() -> ctypes.CDLL | None:
         library.fio_plant_advance.restype = ctypes.c_int
         library.fio_plant_output.argtypes = (pointer, ctypes.c_uint32)
         library.fio_plant_output.restype = ctypes.c_double
-        for name in ("fio_sizeof_state", "fio_sizeof_dac", "fio_sizeof_adc",
-                     "fio_sizeof_region"):
-            getattr(library, name).restype = ctypes.c_uint64
         library.fio_init.argtypes = (pointer,)
         library.fio_free.argtypes = (pointer,)
         library.fio_dac_free.argtypes = (pointer,)
@@ -99,8 +96,7 @@ def fastio_library() -> ctypes.CDLL | None:
         library.fio_complete_due.argtypes = (pointer,)
         library.fio_adc_free.argtypes = (pointer,)
         _PROTOTYPED.add(id(library))
-        if library.fio_sizeof_state() != ctypes.sizeof(FastIoState):
-            raise RuntimeError("_fastio.c and FastIoState disagree on fio_state's layout")
+        check_layouts(library, "_fastio.c", {"fio_sizeof_state": FastIoState})
     return library
 
 

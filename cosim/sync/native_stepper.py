@@ -31,7 +31,7 @@ from cosim.analog.solvers.adaptive import AdaptiveSolver
 from cosim.analog.solvers.base import SolverError
 from cosim.analog.solvers.dopri import Dopri5
 from cosim.iss.scheduler import CycleScheduler
-from cosim.iss.unicorn_calls import native_helper
+from cosim.iss.unicorn_calls import check_layouts, native_helper
 from cosim.switches import OFF_VALUES, switch_value
 from cosim.sync.native_plant import _Listeners
 from cosim.sync.native_runner import NativeRunner
@@ -85,15 +85,12 @@ def fastgpio_library() -> ctypes.CDLL | None:
                                          ctypes.c_uint64)
         library.fg_set_input.restype = ctypes.c_int
         library.fg_outputs.argtypes = (pointer, pointer)
-        for name in ("fg_sizeof_plant", "fg_sizeof_cpu", "fg_sizeof_port", "fg_sizeof_region"):
-            getattr(library, name).restype = ctypes.c_uint64
         for name in ("fg_plant_free", "fg_port_free", "fg_cpu_init", "fg_cpu_free",
                      "fg_forget_plans"):
             getattr(library, name).argtypes = (pointer,)
         library.fg_set_plan.argtypes = (pointer, *(ctypes.c_uint32,) * 7, pointer)
         _PROTOTYPED.add(id(library))
-        if library.fg_sizeof_plant() != ctypes.sizeof(StepperState):
-            raise RuntimeError("_fastgpio.c and StepperState disagree on fg_plant's layout")
+        check_layouts(library, "_fastgpio.c", {"fg_sizeof_plant": StepperState})
     return library
 
 

@@ -28,6 +28,7 @@ from typing import Any
 
 from cosim.iss.peripherals.dac import Dac
 from cosim.iss.peripherals.servo_demod import ServoDemodulator, WakeMarks
+from cosim.iss.unicorn_calls import check_layouts
 from cosim.sync.native_zoh import NativeZohRunner, turn_library, turn_mode
 from cosim.sync.ports import PlantInputPort, PlantOutputPort
 
@@ -165,9 +166,8 @@ def native_turn_for(simulation: Any) -> list[Any]:
     library = turn_library()
     if library is None:
         return []
-    if (library.zt_sizeof_dac() != ctypes.sizeof(TurnDac) or
-            library.zt_sizeof_servo() != ctypes.sizeof(TurnServo)):
-        raise RuntimeError("_zohturn.c and native_turn.py disagree on the layout")
+    check_layouts(library, "_zohturn.c", {"zt_sizeof_dac": TurnDac,
+                                          "zt_sizeof_servo": TurnServo})
     made: list[Any] = []
     timed = simulation.timed_writes
     # The wake fires a servo's marks when its interrupt pends into this CPU's NVIC.

@@ -34,7 +34,7 @@ from cosim.analog.solvers.zoh import ZohSolver
 from cosim.analog.solvers.zoh_native import MAX_INPUTS, MAX_STATES
 from cosim.iss.fast_return import fast_paths_enabled
 from cosim.iss.scheduler import CycleScheduler
-from cosim.iss.unicorn_calls import native_helper
+from cosim.iss.unicorn_calls import check_layouts, native_helper
 from cosim.switches import OFF_VALUES, switch_value
 from cosim.sync.native_plant import _Listeners
 from cosim.sync.native_runner import NativeRunner
@@ -119,9 +119,6 @@ def turn_library() -> ctypes.CDLL | None:
     if library is None:
         return None
     if id(library) not in _PROTOTYPED:
-        for name in ("zt_sizeof_plant", "zt_sizeof_mode", "zt_sizeof_dac", "zt_sizeof_servo",
-                     "zt_sizeof_steps"):
-            getattr(library, name).restype = _u64
         library.zt_advance.argtypes = (_ptr, _u64)
         library.zt_advance.restype = ctypes.c_int
         library.zt_set_input.argtypes = (_ptr, _u32, _f64, _u64)
@@ -129,10 +126,9 @@ def turn_library() -> ctypes.CDLL | None:
         library.zt_set_step.argtypes = (_ptr, _f64, _u64, _ptr)
         library.zt_set_step.restype = ctypes.c_int
         _PROTOTYPED.add(id(library))
-        if (library.zt_sizeof_plant() != ctypes.sizeof(ZohTurnPlant)
-                or library.zt_sizeof_mode() != ctypes.sizeof(ZohTurnMode)
-                or library.zt_sizeof_steps() != ctypes.sizeof(ZohTurnSteps)):
-            raise RuntimeError("_zohturn.c and native_zoh.py disagree on the layout")
+        check_layouts(library, "_zohturn.c", {"zt_sizeof_plant": ZohTurnPlant,
+                                              "zt_sizeof_mode": ZohTurnMode,
+                                              "zt_sizeof_steps": ZohTurnSteps})
     return library
 
 

@@ -37,7 +37,7 @@ from typing import Any
 
 from cosim.iss.cpu import Cpu
 from cosim.iss.scheduler import ScheduledEvent
-from cosim.iss.unicorn_calls import native_helper
+from cosim.iss.unicorn_calls import check_layouts, native_helper
 from cosim.switches import switch_on
 from cosim.sync.recording import Recorder
 
@@ -61,9 +61,7 @@ class SampleTickRecord(ctypes.Structure):
 def _sampletick_library() -> ctypes.CDLL | None:
     library = native_helper(Path(__file__).resolve().parent, "_sampletick")
     if library is not None:
-        library.st_sizeof_sampler.restype = ctypes.c_uint64
-        if library.st_sizeof_sampler() != ctypes.sizeof(SampleTickRecord):
-            raise RuntimeError("_sampletick.c and SampleTickRecord disagree on the layout")
+        check_layouts(library, "_sampletick.c", {"st_sizeof_sampler": SampleTickRecord})
     return library
 
 

@@ -35,7 +35,7 @@ from cosim.iss.cpu import Cpu
 from cosim.iss.peripherals.dac import Dac
 from cosim.iss.raw_callbacks import NativeMmio
 from cosim.iss.timing.clock import ClockState
-from cosim.iss.unicorn_calls import address_of, engine_handle, native_helper
+from cosim.iss.unicorn_calls import address_of, check_layouts, engine_handle, native_helper
 from cosim.switches import switch_on
 from cosim.sync.access_plans import MAX_CANDIDATES, Candidate, block_plan
 
@@ -84,8 +84,7 @@ def timing_library() -> ctypes.CDLL | None:
     library = native_helper(Path(__file__).resolve().parent, "_timedwrite")
     if library is None:
         return None
-    if library.tw_sizeof_region() != ctypes.sizeof(TimedWriteRegion):
-        raise RuntimeError("_timedwrite.c and TimedWriteRegion disagree on the layout")
+    check_layouts(library, "_timedwrite.c", {"tw_sizeof_region": TimedWriteRegion})
     library.tw_set_plan.argtypes = [ctypes.c_void_p, *(ctypes.c_uint32,) * 6,
                                     ctypes.c_void_p]
     library.tw_forget_plans.argtypes = [ctypes.c_void_p]

@@ -53,7 +53,7 @@ from cosim.iss.peripherals.device import IrqLine, RegisterDevice
 from cosim.iss.peripherals.ports import AnalogSource
 from cosim.iss.scheduler import CycleScheduler, ScheduledEvent
 from cosim.iss.system.registers import Access, Register, RegisterBank
-from cosim.iss.unicorn_calls import native_helper
+from cosim.iss.unicorn_calls import check_layouts, native_helper
 from cosim.switches import switch_on
 
 CR_EN, CR_IE = 1, 2
@@ -83,9 +83,8 @@ def native_library() -> ctypes.CDLL | None:
         return None
     if not _library:
         library = native_helper(Path(__file__).resolve().parent, "_servoregs")
-        if library is not None and \
-                library.sv_sizeof_region() != ctypes.sizeof(ServoRegisters):
-            raise RuntimeError("_servoregs.c and ServoRegisters disagree on the layout")
+        if library is not None:
+            check_layouts(library, "_servoregs.c", {"sv_sizeof_region": ServoRegisters})
         _library.append(library)
     return _library[0]
 
