@@ -27,6 +27,12 @@ NativeMmio = tuple[ctypes.c_void_p, ctypes.c_void_p, Any]
 # A page's native callbacks, if a fast path serves it (cosim.sync.fastio: Cpu.attach)
 NativePages = Callable[[int], NativeMmio | None]
 
+
+def native_mmio(read: Any, write: Any, record: Any) -> NativeMmio:
+    """What Cpu.attach maps a page with: a native library's MMIO ``read`` and ``write``
+    functions, as addresses, and the ``record`` Unicorn passes them."""
+    return ctypes.cast(read, ctypes.c_void_p), ctypes.cast(write, ctypes.c_void_p), record
+
 # uint64_t (*)(uc_engine *, uint64_t offset, unsigned size, void *user) and its write
 # twin; ``user`` travels in the Python closure instead, so libunicorn gets NULL.
 _MMIO_READ = ctypes.CFUNCTYPE(ctypes.c_uint64, ctypes.c_void_p, ctypes.c_uint64,

@@ -101,9 +101,7 @@ class CycleScheduler:
     def head(self) -> tuple[int, int, int, ScheduledEvent] | None:
         """The earliest live event's ``(cycle, priority, sequence, event)``, or None (the
         native one not counted)."""
-        adopt = self.adopt_flag
-        if adopt is not None and adopt.value:
-            self.adopt()
+        self._adopt_native()
         heap = self._heap
         while heap and heap[0][3].cancelled:
             heapq.heappop(heap)
@@ -134,9 +132,7 @@ class CycleScheduler:
         native = self.native_pending
         if native is not None and native.pending and self.prepare is not None:
             self.prepare()
-        adopt = self.adopt_flag
-        if adopt is not None and adopt.value:
-            self.adopt()
+        self._adopt_native()
         heap = self._heap
         while heap and heap[0][3].cancelled:
             heapq.heappop(heap)
@@ -163,9 +159,7 @@ class CycleScheduler:
         native = self.native_pending
         if native is not None and native.pending and self.prepare is not None:
             self.prepare()
-        adopt = self.adopt_flag
-        if adopt is not None and adopt.value:
-            self.adopt()
+        self._adopt_native()
         fired = 0
         heap = self._heap
         while True:
@@ -186,10 +180,14 @@ class CycleScheduler:
 
     def live_events(self) -> int:
         """How many scheduled events are not cancelled (the native one not counted)."""
+        self._adopt_native()
+        return sum(not entry[3].cancelled for entry in self._heap)
+
+    def _adopt_native(self) -> None:
+        # The events native code planned (``adopt_flag``, see __init__) join the heap.
         adopt = self.adopt_flag
         if adopt is not None and adopt.value:
             self.adopt()
-        return sum(not entry[3].cancelled for entry in self._heap)
 
     def clear(self) -> None:
         """Drop every event."""

@@ -24,7 +24,7 @@ from unicorn.unicorn_py3.unicorn import uclib
 from cosim.iss.cpu import Cpu
 from cosim.iss.peripherals.gpio import PINS, GpioPort
 from cosim.iss.peripherals.ports import UNCONNECTED
-from cosim.iss.raw_callbacks import NativeMmio
+from cosim.iss.raw_callbacks import NativeMmio, native_mmio
 from cosim.iss.timing.clock import ClockState
 from cosim.iss.unicorn_calls import address_of, check_layouts, engine_handle
 from cosim.sync.access_plans import store_plan
@@ -175,8 +175,7 @@ class FastGpio:
         region = self._regions.get(page)
         if region is None:
             return self.registers.native_pages(page) if self.registers is not None else None
-        return (ctypes.cast(self._lib.fg_mmio_read, ctypes.c_void_p),
-                ctypes.cast(self._lib.fg_mmio_write, ctypes.c_void_p), region)
+        return native_mmio(self._lib.fg_mmio_read, self._lib.fg_mmio_write, region)
 
     def _plan(self, block_address: int, block_size: int, is_write: int) -> int:
         # Called from C for a block it has no plan of: its candidate stores.

@@ -27,7 +27,7 @@ from cosim.iss.cpu import Cpu
 from cosim.iss.peripherals.adc import Adc
 from cosim.iss.peripherals.dac import Dac
 from cosim.iss.peripherals.timer import SR, BasicTimer
-from cosim.iss.raw_callbacks import NativeMmio
+from cosim.iss.raw_callbacks import NativeMmio, native_mmio
 from cosim.iss.system.registers import Access
 from cosim.iss.timing.clock import ClockState
 from cosim.iss.unicorn_calls import address_of, check_layouts, engine_handle
@@ -218,8 +218,7 @@ class FastIo:
         region = self._regions.get(page)
         if region is None:
             return None
-        return (ctypes.cast(self._lib.fio_mmio_read, ctypes.c_void_p),
-                ctypes.cast(self._lib.fio_mmio_write, ctypes.c_void_p), region)
+        return native_mmio(self._lib.fio_mmio_read, self._lib.fio_mmio_write, region)
 
     # --- the native path's Python side ------------------------------------------------
 

@@ -35,7 +35,7 @@ from typing import Any
 
 from cosim.iss.peripherals.timer import BasicTimer
 from cosim.iss.peripherals.uart import Uart
-from cosim.iss.raw_callbacks import NativeMmio
+from cosim.iss.raw_callbacks import NativeMmio, native_mmio
 from cosim.iss.unicorn_calls import check_layouts, native_helper
 from cosim.switches import switch_on
 
@@ -245,8 +245,7 @@ class FastRegisters:
         region = self._regions.get(page)
         if region is None:
             return None
-        return (ctypes.cast(self._lib.fr_mmio_read, ctypes.c_void_p),
-                ctypes.cast(self._lib.fr_mmio_write, ctypes.c_void_p), region)
+        return native_mmio(self._lib.fr_mmio_read, self._lib.fr_mmio_write, region)
 
     def counts(self) -> tuple[int, int]:
         """(accesses served natively, accesses passed to Python) on the served pages."""

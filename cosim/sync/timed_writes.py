@@ -33,7 +33,7 @@ from unicorn.unicorn_py3.unicorn import uclib
 from cosim.iss.bus import PAGE_BYTES
 from cosim.iss.cpu import Cpu
 from cosim.iss.peripherals.dac import Dac
-from cosim.iss.raw_callbacks import NativeMmio
+from cosim.iss.raw_callbacks import NativeMmio, native_mmio
 from cosim.iss.timing.clock import ClockState
 from cosim.iss.unicorn_calls import address_of, check_layouts, engine_handle, native_helper
 from cosim.switches import switch_on
@@ -187,8 +187,7 @@ class TimedWrites:
         region = self._regions.get(page)
         if region is None:
             return None
-        return (ctypes.cast(self._lib.tw_mmio_read, ctypes.c_void_p),
-                ctypes.cast(self._lib.tw_mmio_write, ctypes.c_void_p), region)
+        return native_mmio(self._lib.tw_mmio_read, self._lib.tw_mmio_write, region)
 
     def forget_plans(self) -> None:
         """Drop every block's plan (built again on next use)."""

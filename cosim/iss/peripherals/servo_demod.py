@@ -51,6 +51,7 @@ from typing import Any, NamedTuple
 from cosim.iss.bus import PAGE_BYTES
 from cosim.iss.peripherals.device import IrqLine, RegisterDevice
 from cosim.iss.peripherals.ports import AnalogSource
+from cosim.iss.raw_callbacks import NativeMmio, native_mmio
 from cosim.iss.scheduler import CycleScheduler, ScheduledEvent
 from cosim.iss.system.registers import Access, Register, RegisterBank
 from cosim.iss.unicorn_calls import check_layouts, native_helper
@@ -182,14 +183,13 @@ class ServoDemodulator(RegisterDevice):
         """The cycle of the last latched mark, low 32 bits."""
         return int(self._words[STAMP >> 2])
 
-    def native_pages(self, page: int) -> tuple[Any, Any, ServoRegisters] | None:
+    def native_pages(self, page: int) -> NativeMmio | None:
         """The C callbacks and register record serving ``page`` (for Cpu.attach), or None:
         not this device's first page, or the library not built or switched off."""
         library = native_library()
         if library is None or page != self.base & ~(PAGE_BYTES - 1):
             return None
-        return (ctypes.cast(library.sv_mmio_read, ctypes.c_void_p),
-                ctypes.cast(library.sv_mmio_write, ctypes.c_void_p), self.registers)
+        return native_mmio(library.sv_mmio_read, library.sv_mmio_write, self.registers)
 
     def _build_bank(self) -> RegisterBank:
         words = self._words
